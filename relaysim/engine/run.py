@@ -1,0 +1,171 @@
+"""``simulate()``: one run of one strategy on one scenario, streamed to a results folder."""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import simpy
+
+from relaysim import __version__, registry
+from relaysim.engine import processes as P
+from relaysim.engine.world import RATE_SUM, STREAM_STRATEGY, World, stream
+from relaysim.errors import StrategyRuntimeError
+from relaysim.recorder import Recorder
+from relaysim.scenario import Scenario
+from relaysim.strategy import StrategyContext
+
+
+@dataclass(frozen=True, slots=True)
+class RunResult:
+    """What a finished run reports; the full record is in ``out_dir``."""
+
+    scenario: str
+    strategy: str
+    seed: int
+    periods: int
+    mean_throughput_bps: float
+    mean_planned_throughput_bps: float
+    link_mean_rate_bps: dict[str, float]
+    wall_s: float
+    out_dir: Path
+    summary: dict = field(default_factory=dict)
+
+
+def with_run_settings(scenario: Scenario, strategy: str | None, seed: int | None) -> Scenario:
+    """The scenario with the strategy and seed a run actually uses."""
+    update = {}
+    if strategy is not None:
+        update["strategy"] = strategy
+    if seed is not None:
+        update["seed"] = seed
+    if not update:
+        return scenario
+    return Scenario.model_validate({**scenario.model_dump(), **update})
+
+
+def make_context(scenario: Scenario, world: World) -> StrategyContext:
+    r = scenario.relay
+    weights = [scenario.ground_station.weight] + [u.weight for u in scenario.mission_uavs]
+    return StrategyContext(
+        control_period_s=scenario.control_period_s,
+        relay_speed_mps=r.speed_mps,
+        relay_altitude_m=r.altitude_m,
+        max_turn_rate_rad_s=r.max_turn_rate_rad_s,
+        node_ids=scenario.node_ids,
+        node_altitudes_m=world.channel.node_altitudes_m.copy(),
+        weights=np.array(weights),
+        rate_table=scenario.rate_table,
+        channel=world.channel,
+        rng=stream(scenario.seed, STREAM_STRATEGY),
+        relay_start_xy_m=np.array(r.start_xy_m),
+        design_turn_rate_rad_s=r.design_turn_rate_rad_s,
+    )
+
+
+def simulate(
+    scenario: Scenario,
+    *,
+    strategy: str | None = None,
+    seed: int | None = None,
+    out_dir: str | Path = "results",
+    progress: Callable[[int], None] | None = None,
+) -> RunResult:
+    """Run ``strategy`` (default: the scenario's) on ``scenario`` and write the results.
+
+    Raises a :class:`~relaysim.errors.RelaysimError` subclass for anything the user can fix;
+    a run that fails part-way leaves its recorded chunks readable and its manifest ``failed``.
+    """
+    s = with_run_settings(scenario, strategy, seed)
+    name = s.strategy
+    where = registry.info(name)
+    strat = registry.create(name, s.params_for(name))
+    world = World(s)
+    ctx = make_context(s, world)
+    provenance = {
+        "package_version": __version__,
+        "strategy": name,
+        "strategy_target": where.target,
+        "strategy_distribution": where.distribution,
+        "strategy_version": where.version,
+        "seed": s.seed,
+        "scenario_name": s.name,
+        "scenario_hash": s.config_hash,
+    }
+    rec = Recorder(
+        out_dir,
+        scenario_name=s.name,
+        strategy=name,
+        seed=s.seed,
+        node_ids=s.node_ids,
+        provenance=provenance,
+        resolved_scenario=s.resolved(),
+        chunk_rows=s.record.chunk_rows,
+        links=s.record.links,
+    )
+    rec.open()
+    started = time.perf_counter()
+    try:
+        try:
+            strat.reset(ctx)
+        except Exception as exc:  # noqa: BLE001
+            raise StrategyRuntimeError(name, 0, f"reset() raised {type(exc).__name__}: {exc}") from exc
+        _run_events(s, world, strat, name, rec, progress)
+    except BaseException as exc:
+        rec.fail(exc)
+        raise
+    wall = time.perf_counter() - started
+    periods = world.periods_done
+    mean = world.achieved_sum / periods
+    link_mean = world.links[RATE_SUM] / periods
+    summary = {
+        "scenario_name": s.name,
+        "strategy_name": name,
+        "run_seed": s.seed,
+        "periods": periods,
+        "duration_s": periods * s.control_period_s,
+        "mean_throughput_bps": mean,
+        "mean_planned_throughput_bps": world.planned_sum / periods,
+        "wall_s": wall,
+        "us_per_period": wall / periods * 1e6,
+        "config_hash": s.config_hash,
+        "package_version": __version__,
+        "strategy_distribution": where.distribution,
+        "strategy_version": where.version,
+        "n_mission_uavs": len(s.mission_uavs),
+    }
+    rec.close(summary, {"mean_rate_bps": link_mean})
+    return RunResult(
+        scenario=s.name,
+        strategy=name,
+        seed=s.seed,
+        periods=periods,
+        mean_throughput_bps=mean,
+        mean_planned_throughput_bps=world.planned_sum / periods,
+        link_mean_rate_bps=dict(zip(s.node_ids, link_mean.tolist(), strict=True)),
+        wall_s=wall,
+        out_dir=Path(out_dir),
+        summary=summary,
+    )
+
+
+def _run_events(s: Scenario, world: World, strat, name: str, rec: Recorder, progress) -> None:
+    env = simpy.Environment()
+    periods = s.duration.control_periods
+    dt_us = P.us(s.control_period_s)
+    end_us = periods * dt_us
+    turn = s.relay.max_turn_rate_rad_s
+    max_turn_rad = math.inf if turn is None else turn * s.control_period_s
+    env.process(P.motion(env, world, periods, dt_us, progress))
+    env.process(P.csi_feedback(env, world, P.us(s.csi_period_s), dt_us, end_us))
+    ctrl = env.process(
+        P.control(env, world, strat, name, periods, dt_us, max_turn_rad, s.relay.speed_mps, rec.start_columns)
+    )
+    env.process(P.record(env, world, rec, s.record.every_periods, dt_us, end_us))
+    env.run(until=ctrl)
+    if progress is not None:
+        progress(periods)

@@ -1,0 +1,36 @@
+"""Relay fixed-wing kinematics: constant cruise speed and a turn-rate limit.
+
+Each control period the relay turns its heading towards the desired direction ``f_cal,k`` by at
+most ``max_turn_rate * Tc`` (at once when there is no limit, the paper's idealisation) and then
+advances ``speed * Tc`` along the new heading. The default limit is the coordinated-turn rate at
+a 5 degree bank, ``omega = g * tan(bank) / v`` (about 1.96 deg/s at 25 m/s).
+"""
+
+from __future__ import annotations
+
+import math
+
+from relaysim._jit import kernel
+
+STANDARD_GRAVITY_MPS2 = 9.80665
+
+
+def turn_rate_from_bank(bank_angle_deg: float, speed_mps: float) -> float:
+    """Coordinated-turn rate in rad/s at a bank angle and true airspeed."""
+    return STANDARD_GRAVITY_MPS2 * math.tan(math.radians(bank_angle_deg)) / speed_mps
+
+
+@kernel
+def steer(hx: float, hy: float, dx: float, dy: float, max_turn_rad: float) -> tuple[float, float]:
+    """New unit heading after turning from ``(hx, hy)`` towards ``(dx, dy)`` by at most
+    ``max_turn_rad`` (``inf`` for no limit). ``(dx, dy)`` must be finite and non-zero."""
+    norm = math.sqrt(dx * dx + dy * dy)
+    ux, uy = dx / norm, dy / norm
+    delta = math.atan2(hx * uy - hy * ux, hx * ux + hy * uy)
+    if abs(delta) <= max_turn_rad:
+        return ux, uy
+    turn = max_turn_rad if delta > 0.0 else -max_turn_rad
+    c, s = math.cos(turn), math.sin(turn)
+    nx, ny = hx * c - hy * s, hx * s + hy * c
+    n = math.sqrt(nx * nx + ny * ny)
+    return nx / n, ny / n

@@ -1,0 +1,114 @@
+"""Mission-UAV paths: closed loops flown at constant speed, exact by arc length.
+
+Every path answers ``positions(t)`` for an array of times (seconds) with an ``(len(t), 2)`` array
+of horizontal positions in metres, and ``loop_period_s``, the time of one lap. The arc length
+flown by time ``t`` is ``s = (phase * L + speed * t) mod L``; positions are found on the exact
+geometry (a circle by angle, a polyline by its cumulative segment lengths), so there is no drift
+however long the run.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True, slots=True)
+class Circle:
+    """A circle flown at constant speed; phase 0 is the easternmost point (angle 0)."""
+
+    center_xy_m: tuple[float, float]
+    radius_m: float
+    speed_mps: float
+    clockwise: bool = False
+    start_phase: float = 0.0  # fraction of a lap, in [0, 1)
+
+    @property
+    def length_m(self) -> float:
+        return 2.0 * math.pi * self.radius_m
+
+    @property
+    def loop_period_s(self) -> float:
+        return self.length_m / self.speed_mps
+
+    def positions(self, t_s: np.ndarray) -> np.ndarray:
+        t = np.asarray(t_s, dtype=np.float64)
+        turns = np.mod(self.start_phase + t / self.loop_period_s, 1.0)
+        angle = 2.0 * math.pi * turns * (-1.0 if self.clockwise else 1.0)
+        out = np.empty(t.shape + (2,))
+        out[..., 0] = self.center_xy_m[0] + self.radius_m * np.cos(angle)
+        out[..., 1] = self.center_xy_m[1] + self.radius_m * np.sin(angle)
+        return out
+
+
+@dataclass(frozen=True, slots=True)
+class Polyline:
+    """A closed polyline through ``vertices_m`` (the last joins the first), at constant speed.
+
+    Phase 0 is the first vertex; the loop is flown in the order the vertices are given.
+    """
+
+    vertices_m: tuple[tuple[float, float], ...]
+    speed_mps: float
+    start_phase: float = 0.0
+
+    def _geometry(self) -> tuple[np.ndarray, np.ndarray]:
+        v = np.asarray(self.vertices_m, dtype=np.float64)
+        seg = np.roll(v, -1, axis=0) - v
+        cum = np.concatenate(([0.0], np.cumsum(np.hypot(seg[:, 0], seg[:, 1]))))
+        return v, cum
+
+    @property
+    def length_m(self) -> float:
+        return float(self._geometry()[1][-1])
+
+    @property
+    def loop_period_s(self) -> float:
+        return self.length_m / self.speed_mps
+
+    def positions(self, t_s: np.ndarray) -> np.ndarray:
+        t = np.asarray(t_s, dtype=np.float64)
+        v, cum = self._geometry()
+        length = cum[-1]
+        s = np.mod(self.start_phase * length + self.speed_mps * t, length)
+        seg = np.clip(np.searchsorted(cum, s, side="right") - 1, 0, len(v) - 1)
+        a = v[seg]
+        b = v[(seg + 1) % len(v)]
+        frac = ((s - cum[seg]) / (cum[seg + 1] - cum[seg]))[..., None]
+        return a + (b - a) * frac
+
+
+def rectangle(
+    center_xy_m: tuple[float, float],
+    size_m: tuple[float, float],
+    speed_mps: float,
+    clockwise: bool = False,
+    start_phase: float = 0.0,
+) -> Polyline:
+    """An axis-aligned rectangle as a closed polyline starting at its south-west corner.
+
+    Anticlockwise visits SW, SE, NE, NW; clockwise visits SW, NW, NE, SE.
+    """
+    cx, cy = center_xy_m
+    hw, hh = size_m[0] / 2.0, size_m[1] / 2.0
+    sw, se, ne, nw = (cx - hw, cy - hh), (cx + hw, cy - hh), (cx + hw, cy + hh), (cx - hw, cy + hh)
+    corners = (sw, nw, ne, se) if clockwise else (sw, se, ne, nw)
+    return Polyline(corners, speed_mps, start_phase)
+
+
+@dataclass(frozen=True, slots=True)
+class Stationary:
+    """A node that does not move (the ground station)."""
+
+    xy_m: tuple[float, float]
+
+    loop_period_s = math.inf
+
+    def positions(self, t_s: np.ndarray) -> np.ndarray:
+        t = np.asarray(t_s, dtype=np.float64)
+        out = np.empty(t.shape + (2,))
+        out[..., 0] = self.xy_m[0]
+        out[..., 1] = self.xy_m[1]
+        return out

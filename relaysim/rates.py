@@ -1,0 +1,74 @@
+"""Discrete-rate adaptive modulation: SNR thresholds to transmit rates (paper Table 1 / Table 2).
+
+A link whose SNR ``h`` lies in ``[thresholds[m-1], thresholds[m])`` uses mode ``m`` (lower bound
+inclusive; mode 0 covers ``[0, thresholds[0])``) and carries ``rates_bps[m]``. The paper leaves
+the rate column blank; the defaults are documented in ``docs/model.md``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from relaysim._jit import kernel
+
+#: Named tables. Thresholds are the paper's (1.8, 3.6, 7.2); the rates are our assumption.
+NAMED_TABLES: dict[str, tuple[tuple[float, ...], tuple[float, ...]]] = {
+    "table1": ((1.8, 3.6, 7.2), (1.0, 2.0, 3.0, 4.0)),
+    "table2": ((1.8, 3.6, 7.2), (1.0, 2.0, 4.0, 6.0)),
+}
+
+
+@kernel
+def mode_of(h: float, thresholds: np.ndarray) -> int:
+    """Index of the rate mode for SNR ``h`` (number of thresholds ``<= h``)."""
+    m = 0
+    for t in thresholds:
+        if h >= t:
+            m += 1
+        else:
+            break
+    return m
+
+
+@dataclass(frozen=True, slots=True)
+class RateTable:
+    """Thresholds on SNR(h) = h and the rate of each mode, in bit/s."""
+
+    thresholds: np.ndarray  # (M,) ascending
+    rates_bps: np.ndarray  # (M+1,) non-negative, non-decreasing
+
+    @classmethod
+    def from_values(cls, thresholds, rates_bps) -> RateTable:
+        thr = np.asarray(thresholds, dtype=np.float64)
+        rates = np.asarray(rates_bps, dtype=np.float64)
+        if rates.shape != (thr.size + 1,):
+            raise ValueError(
+                f"a rate table needs one more rate than thresholds "
+                f"(got {thr.size} thresholds, {rates.size} rates)"
+            )
+        if np.any(np.diff(thr) <= 0) or np.any(thr < 0):
+            raise ValueError(f"thresholds must be non-negative and strictly ascending: {thr}")
+        if np.any(rates < 0) or np.any(np.diff(rates) < 0):
+            raise ValueError(f"rates must be non-negative and non-decreasing: {rates}")
+        thr.setflags(write=False)
+        rates.setflags(write=False)
+        return cls(thr, rates)
+
+    @classmethod
+    def named(cls, name: str) -> RateTable:
+        return cls.from_values(*NAMED_TABLES[name])
+
+    @property
+    def lower_bounds(self) -> np.ndarray:
+        """Lowest SNR at which each mode works: ``[0, thresholds...]``."""
+        return np.concatenate(([0.0], self.thresholds))
+
+    def mode(self, h) -> np.ndarray:
+        """Mode index for SNR values ``h`` (vectorised)."""
+        return np.searchsorted(self.thresholds, np.asarray(h, dtype=np.float64), side="right")
+
+    def rate(self, h) -> np.ndarray:
+        """Transmit rate in bit/s for SNR values ``h`` (vectorised; NaN maps to mode 0)."""
+        return self.rates_bps[self.mode(h)]

@@ -1,0 +1,261 @@
+"""Crash-safe streaming Parquet writer for one run.
+
+Rows are buffered in preallocated column arrays and written as whole Parquet part files of
+``chunk_rows`` rows. Each file is written under a hidden temporary name, fsynced and atomically
+renamed, so a killed run leaves only complete files that every reader can open. A JSON manifest
+marks the run ``running``, ``complete`` or ``failed``. Layout (Hive partitions)::
+
+    OUT/trace/scenario=S/strategy=X/seed=N/part-00000.parquet   one row per recorded period
+    OUT/links/scenario=S/strategy=X/seed=N/part-00000.parquet   one row per recorded period+link
+    OUT/summary/scenario=S/strategy=X/seed=N/part-00000.parquet one row per run
+    OUT/link_summary/...                                       one row per run and link
+    OUT/runs/scenario=S/strategy=X/seed=N/manifest.json, scenario.json
+
+Every Parquet file carries ``relaysim`` key-value metadata: schema version, package version,
+strategy name / distribution / version, seed, scenario hash and the resolved scenario.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import shutil
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from relaysim.errors import ResultsError
+
+SCHEMA_VERSION = 1
+TABLES = ("trace", "links", "summary", "link_summary")
+
+
+def partition(scenario: str, strategy: str, seed: int) -> str:
+    return f"scenario={scenario}/strategy={strategy}/seed={seed}"
+
+
+def write_atomic(path: Path, write) -> None:
+    """Write ``path`` through ``write(fileobj)`` to a hidden temp name, fsync, then rename."""
+    tmp = path.with_name(f".{path.name}.tmp")
+    with open(tmp, "wb") as f:
+        write(f)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+    fd = os.open(path.parent, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+class _Columns:
+    """A fixed-capacity buffer of typed columns that flushes to numbered Parquet parts."""
+
+    def __init__(self, folder: Path, dtypes: dict[str, Any], capacity: int, metadata: dict) -> None:
+        self.folder = folder
+        self.capacity = capacity
+        self.cols = {k: np.empty(capacity, dtype=dt) for k, dt in dtypes.items()}
+        self.n = 0
+        self.parts = 0
+        self.metadata = metadata
+
+    def flush(self) -> None:
+        if self.n == 0:
+            return
+        table = pa.table({k: v[: self.n] for k, v in self.cols.items()})
+        table = table.replace_schema_metadata(self.metadata)
+        path = self.folder / f"part-{self.parts:05d}.parquet"
+        write_atomic(path, lambda f: pq.write_table(table, f, compression="zstd"))
+        self.parts += 1
+        self.n = 0
+
+
+class Recorder:
+    """Streams one run's trace and links to Parquet and writes its summary and manifest."""
+
+    def __init__(
+        self,
+        out_dir: str | Path,
+        *,
+        scenario_name: str,
+        strategy: str,
+        seed: int,
+        node_ids: tuple[str, ...],
+        provenance: dict[str, Any],
+        resolved_scenario: dict,
+        chunk_rows: int = 65_536,
+        links: bool = True,
+    ) -> None:
+        self.out = Path(out_dir)
+        self.part = partition(scenario_name, strategy, seed)
+        self.node_ids = node_ids
+        self.links_enabled = links
+        self.chunk_rows = chunk_rows
+        self.provenance = provenance
+        self.resolved_scenario = resolved_scenario
+        self.metadata = {
+            b"relaysim": json.dumps(
+                {"schema_version": SCHEMA_VERSION, **provenance, "scenario": resolved_scenario},
+                sort_keys=True,
+            ).encode()
+        }
+        self.trace: _Columns | None = None
+        self.links: _Columns | None = None
+        self.info_keys: tuple[str, ...] = ()
+        self.started = time.time()
+
+    # Lifecycle ------------------------------------------------------------------------------
+
+    def open(self) -> None:
+        """Create the run's folders (replacing an earlier run of the same partition)."""
+        try:
+            self.out.mkdir(parents=True, exist_ok=True)
+            probe = self.out / ".relaysim-write-test"
+            probe.write_bytes(b"")
+            probe.unlink()
+            for table in (*TABLES, "runs"):
+                folder = self.out / table / self.part
+                if folder.exists():
+                    shutil.rmtree(folder)
+                folder.mkdir(parents=True)
+        except OSError as exc:
+            raise ResultsError(f"cannot write results to {self.out}: {exc.strerror or exc}") from None
+        run_dir = self.out / "runs" / self.part
+        write_atomic(
+            run_dir / "scenario.json",
+            lambda f: f.write(json.dumps(self.resolved_scenario, indent=2).encode()),
+        )
+        self._manifest("running")
+
+    def start_columns(self, info_keys: tuple[str, ...]) -> None:
+        """Fix the trace schema once the strategy's first decision shows its info keys."""
+        self.info_keys = info_keys
+        trace = {
+            "tick": np.int64,
+            "time_s": np.float64,
+            "relay_x_m": np.float64,
+            "relay_y_m": np.float64,
+            "heading_deg": np.float64,
+            "throughput_bps": np.float64,
+            "planned_throughput_bps": np.float64,
+            "sum_csi": np.float64,
+        }
+        trace.update({f"info_{k}": np.float64 for k in info_keys})
+        self.trace = _Columns(self.out / "trace" / self.part, trace, self.chunk_rows, self.metadata)
+        if self.links_enabled:
+            links = {
+                "tick": np.int64,
+                "time_s": np.float64,
+                "link": np.int16,
+                "csi": np.float64,
+                "csi_reported": np.float64,
+                "rate_bps": np.float64,
+                "distance_m": np.float64,
+                "csi_age_s": np.float64,
+            }
+            cap = self.chunk_rows * len(self.node_ids)
+            self.links = _Columns(self.out / "links" / self.part, links, cap, self.metadata)
+
+    def row(
+        self,
+        tick: int,
+        time_s: float,
+        x: float,
+        y: float,
+        heading_deg: float,
+        achieved: float,
+        planned: float,
+        h_true: np.ndarray,
+        info,
+        csi_rep: np.ndarray,
+        rate: np.ndarray,
+        dist: np.ndarray,
+        age: np.ndarray,
+    ) -> None:
+        """Append the record of one control period (and its links)."""
+        t = self.trace
+        c, i = t.cols, t.n
+        c["tick"][i] = tick
+        c["time_s"][i] = time_s
+        c["relay_x_m"][i] = x
+        c["relay_y_m"][i] = y
+        c["heading_deg"][i] = heading_deg
+        c["throughput_bps"][i] = achieved
+        c["planned_throughput_bps"][i] = planned
+        c["sum_csi"][i] = h_true.sum()
+        for k in self.info_keys:
+            c["info_" + k][i] = info.get(k, np.nan)
+        t.n = i + 1
+        if t.n == t.capacity:
+            t.flush()
+        lk = self.links
+        if lk is not None:
+            m = len(h_true)
+            c, a = lk.cols, lk.n
+            sl = slice(a, a + m)
+            c["tick"][sl] = tick
+            c["time_s"][sl] = time_s
+            c["link"][sl] = np.arange(m)
+            c["csi"][sl] = h_true
+            c["csi_reported"][sl] = csi_rep
+            c["rate_bps"][sl] = rate
+            c["distance_m"][sl] = dist
+            c["csi_age_s"][sl] = age
+            lk.n = a + m
+            if lk.n + m > lk.capacity:
+                lk.flush()
+
+    def _flush(self) -> None:
+        for cols in (self.trace, self.links):
+            if cols is not None:
+                cols.flush()
+
+    def close(self, summary: dict[str, Any], link_summary: dict[str, np.ndarray]) -> None:
+        """Flush the last chunks, write the summary tables and mark the run complete."""
+        self._flush()
+        self._write_table("summary", {k: [v] for k, v in summary.items()})
+        self._write_table(
+            "link_summary",
+            {
+                "link": np.arange(len(self.node_ids), dtype=np.int16),
+                "node": list(self.node_ids),
+                **link_summary,
+            },
+        )
+        self._manifest("complete", summary=summary)
+
+    def fail(self, error: BaseException) -> None:
+        """Keep what was recorded so far readable and mark the run failed."""
+        with contextlib.suppress(Exception):
+            self._flush()
+        with contextlib.suppress(Exception):
+            self._manifest("failed", error=str(error))
+
+    def _write_table(self, name: str, columns: dict) -> None:
+        table = pa.table(columns).replace_schema_metadata(self.metadata)
+        path = self.out / name / self.part / "part-00000.parquet"
+        write_atomic(path, lambda f: pq.write_table(table, f))
+
+    def _manifest(self, status: str, **extra: Any) -> None:
+        doc = {
+            "status": status,
+            "partition": self.part,
+            "schema_version": SCHEMA_VERSION,
+            "started_unix": self.started,
+            "updated_unix": time.time(),
+            "parts": {
+                name: cols.parts
+                for name, cols in (("trace", self.trace), ("links", self.links))
+                if cols is not None
+            },
+            **self.provenance,
+            **extra,
+        }
+        path = self.out / "runs" / self.part / "manifest.json"
+        write_atomic(path, lambda f: f.write(json.dumps(doc, indent=2, default=str).encode()))

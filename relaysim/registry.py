@@ -1,0 +1,116 @@
+"""Strategy discovery through the ``relaysim.strategies`` entry-point group.
+
+Entry points are read on first use and cached; nothing is imported until a strategy is asked
+for. Two distributions registering the same name produce a warning and the first one wins. A
+scenario may also name a class directly as ``package.module:Class``.
+"""
+
+from __future__ import annotations
+
+import difflib
+import importlib
+import warnings
+from dataclasses import dataclass
+from functools import cache
+from importlib.metadata import EntryPoint, entry_points
+from typing import Any
+
+from relaysim.errors import StrategyLoadError, StrategyNotFoundError
+
+GROUP = "relaysim.strategies"
+
+
+@dataclass(frozen=True, slots=True)
+class StrategyInfo:
+    """Where a strategy comes from."""
+
+    name: str
+    target: str  # "module:attr"
+    distribution: str
+    version: str
+
+
+@cache
+def _entry_points() -> dict[str, EntryPoint]:
+    found: dict[str, EntryPoint] = {}
+    for ep in entry_points(group=GROUP):
+        if ep.name in found and found[ep.name].value != ep.value:
+            warnings.warn(
+                f"strategy '{ep.name}' is registered twice ({found[ep.name].value} and "
+                f"{ep.value}); using {found[ep.name].value}",
+                RuntimeWarning,
+                stacklevel=3,
+            )
+            continue
+        found.setdefault(ep.name, ep)
+    return found
+
+
+def refresh() -> None:
+    """Forget cached entry points (after installing a plugin in the same process)."""
+    _entry_points.cache_clear()
+
+
+def available() -> list[str]:
+    return sorted(_entry_points())
+
+
+def info(name: str) -> StrategyInfo:
+    if ":" in name and name not in _entry_points():
+        module = name.partition(":")[0]
+        return StrategyInfo(name, name, module.split(".")[0], "")
+    ep = _lookup(name)
+    dist = ep.dist
+    return StrategyInfo(name, ep.value, dist.name if dist else "?", dist.version if dist else "?")
+
+
+def _lookup(name: str) -> EntryPoint:
+    eps = _entry_points()
+    if name not in eps:
+        near = difflib.get_close_matches(name, list(eps), n=1)
+        hint = f"did you mean '{near[0]}'? " if near else ""
+        installed = ", ".join(sorted(eps)) or "none"
+        raise StrategyNotFoundError(f"unknown strategy '{name}'; {hint}installed: {installed}")
+    return eps[name]
+
+
+def load(name: str) -> Any:
+    """The class or factory registered as ``name`` (or named ``module:attr``)."""
+    if ":" in name and name not in _entry_points():
+        module, _, attr = name.partition(":")
+        try:
+            return getattr(importlib.import_module(module), attr)
+        except Exception as exc:  # noqa: BLE001 - report any import failure in one line
+            raise StrategyLoadError(f"cannot load strategy '{name}': {type(exc).__name__}: {exc}") from None
+    ep = _lookup(name)
+    try:
+        return ep.load()
+    except Exception as exc:  # noqa: BLE001
+        raise StrategyLoadError(
+            f"strategy '{name}' (entry point {ep.value}) failed to load: {type(exc).__name__}: {exc}"
+        ) from None
+
+
+def create(name: str, params: dict[str, Any] | None = None) -> Any:
+    """Instantiate strategy ``name`` with keyword parameters; errors name what to fix."""
+    factory = load(name)
+    try:
+        strategy = factory(**(params or {}))
+    except TypeError as exc:
+        raise StrategyLoadError(f"strategy '{name}' rejected its parameters {params or {}}: {exc}") from None
+    except ValueError as exc:
+        raise StrategyLoadError(f"strategy '{name}': {exc}") from None
+    for attr in ("reset", "decide"):
+        if not callable(getattr(strategy, attr, None)):
+            raise StrategyLoadError(f"strategy '{name}' has no {attr}() method")
+    return strategy
+
+
+def describe(name: str) -> str:
+    """First line of the strategy's docstring, or why it could not be loaded."""
+    try:
+        obj = load(name)
+    except StrategyLoadError as exc:
+        return f"(failed to load: {exc})"
+    doc = (obj.__doc__ or "").strip().splitlines()
+    return doc[0] if doc else ""

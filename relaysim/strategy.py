@@ -1,0 +1,97 @@
+"""The plugin contract between the engine and a trajectory-planning strategy.
+
+A strategy is any object with a ``name``, ``reset(ctx)`` and ``decide(obs)``; no base class is
+needed. The engine hands it a :class:`StrategyContext` once per run and an :class:`Observation`
+every control period, and it answers with a :class:`Decision`: the direction ``f_cal,k`` it
+wants to fly. Strategies never see SimPy or the true channel, only what the nodes reported.
+
+The arrays in an ``Observation`` are the engine's own buffers, reused between periods: read
+them during ``decide``, copy anything you want to keep, and never write to them
+(``relaysim.testing.check_strategy`` checks that). They are not made read-only because numba
+dispatch on read-only arrays is an order of magnitude slower.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from types import MappingProxyType
+from typing import ClassVar, NamedTuple, Protocol, runtime_checkable
+
+import numpy as np
+
+from relaysim.channel import ChannelModel
+from relaysim.rates import RateTable
+
+
+@dataclass(frozen=True, slots=True)
+class StrategyContext:
+    """What a strategy may know about the run, given once before the first period."""
+
+    control_period_s: float
+    relay_speed_mps: float
+    relay_altitude_m: float
+    max_turn_rate_rad_s: float | None  # None: the relay turns at once
+    node_ids: tuple[str, ...]  # index 0 is the ground station, 1..n the mission UAVs
+    node_altitudes_m: np.ndarray  # (n+1,)
+    weights: np.ndarray  # (n+1,) initial w_i from the scenario
+    rate_table: RateTable
+    channel: ChannelModel  # mean_csi(relay_xy, node_xy) -> predicted h, no fading
+    rng: np.random.Generator
+    relay_start_xy_m: np.ndarray  # (2,)
+    design_turn_rate_rad_s: float  # the turn-rate limit, or the bank-angle rate when unlimited
+
+
+class _ObservationFields(NamedTuple):
+    tick: int  # k
+    time_s: float
+    relay_xy: np.ndarray  # (2,) m
+    heading: np.ndarray  # (2,) unit vector, current flight direction f_k
+    node_xy: np.ndarray  # (n+1, 2) m, as last reported
+    csi: np.ndarray  # (n+1,) h_i as last reported
+    csi_time_s: np.ndarray  # (n+1,) when each report was measured
+    rates_bps: np.ndarray  # (n+1,) C_i from the reported csi (0 beyond range)
+    throughput_bps: float  # psi_k
+    prev_throughput_bps: float  # psi_{k-1}, nan at k = 0
+
+
+class Observation(_ObservationFields):
+    """What the relay knows at control period k.
+
+    A NamedTuple rather than a frozen dataclass: one is built every control period, and on
+    CPython a NamedTuple is several times cheaper to construct (see docs/design.md). The age of
+    each report is derived on demand from its measurement time.
+    """
+
+    __slots__ = ()
+
+    @property
+    def csi_age_s(self) -> np.ndarray:
+        """(n+1,) seconds since each report was measured."""
+        return self.time_s - self.csi_time_s
+
+
+_NO_INFO: Mapping[str, float] = MappingProxyType({})
+
+
+class Decision(NamedTuple):
+    """The direction to fly (any finite, non-zero length) and diagnostics to record.
+
+    ``info`` keys are fixed by the first decision of a run (they become trace columns
+    ``info_<key>``); values must be numbers.
+    """
+
+    heading: np.ndarray | tuple[float, float]
+    info: Mapping[str, float] = _NO_INFO
+
+
+@runtime_checkable
+class Strategy(Protocol):
+    """What a strategy plugin provides. The entry point names a class or factory that is called
+    with the scenario's ``strategy_params`` for it as keyword arguments."""
+
+    name: ClassVar[str]
+
+    def reset(self, ctx: StrategyContext) -> None: ...
+
+    def decide(self, obs: Observation) -> Decision: ...

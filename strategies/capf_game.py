@@ -1,0 +1,87 @@
+"""CAPF with cooperative-game weight feedback (paper Section IV, eqs. 12-14, Algorithm 2).
+
+Every control period the weights are recomputed from the reported CSI h_i and rates C_i:
+``I = argmax_i ln(C_i / h_i)``, ``w_I = 1`` and ``w_i = (h_i C_I) / (h_I C_i)`` (eq. 14); then
+the CAPF force and decision rule of Algorithm 1 run with those weights. Guards (not in the paper):
+a link with ``C_i = 0`` has ``ln(C_i/h_i) = -inf`` and weight ``max_weight``; if every rate is 0
+all weights are 1. The weights are recorded each period as ``info.w_<i>``.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import ClassVar
+
+import numpy as np
+
+from relaysim._jit import kernel
+from relaysim.strategy import Decision, Observation, StrategyContext
+from strategies.capf import H_FLOOR, capf_decide, parse_angle_rule, resolve_delta_min
+
+
+@kernel
+def game_weights(csi: np.ndarray, rates: np.ndarray, max_weight: float, out: np.ndarray) -> int:
+    """Eq. 14 weights into ``out``; returns I, the index of the largest ln(C_i / h_i)."""
+    n = csi.shape[0]
+    best = -1
+    best_ratio = 0.0
+    for i in range(n):
+        h = csi[i] if csi[i] > H_FLOOR else H_FLOOR
+        ratio = rates[i] / h
+        if rates[i] > 0.0 and (best < 0 or ratio > best_ratio):
+            best = i
+            best_ratio = ratio
+    for i in range(n):
+        if best < 0 or i == best:
+            out[i] = 1.0
+        elif rates[i] > 0.0:
+            h = csi[i] if csi[i] > H_FLOOR else H_FLOOR
+            out[i] = min(max_weight, best_ratio / (rates[i] / h))
+        else:
+            out[i] = max_weight
+    return best
+
+
+class CapfGame:
+    """CAPF with eq. 14 weights recomputed every period (Algorithm 2)."""
+
+    name: ClassVar[str] = "capf-game"
+
+    def __init__(
+        self, delta_min_deg: float | None = None, angle_rule: str = ">=", max_weight: float = 1e6
+    ) -> None:
+        if not (max_weight >= 1 and math.isfinite(max_weight)):
+            raise ValueError(f"max_weight must be a number >= 1, got {max_weight}")
+        if delta_min_deg is not None and not (delta_min_deg >= 0 and math.isfinite(delta_min_deg)):
+            raise ValueError(f"delta_min_deg must be a non-negative number, got {delta_min_deg}")
+        self.delta_min_deg = delta_min_deg
+        self.max_weight = float(max_weight)
+        self._inclusive = parse_angle_rule(angle_rule)
+        self._delta_min = 0.0
+        self._weights = np.ones(1)
+        self._keys: tuple[str, ...] = ()
+
+    def reset(self, ctx: StrategyContext) -> None:
+        self._delta_min = resolve_delta_min(self.delta_min_deg, ctx)
+        self._weights = np.ones(len(ctx.node_ids))
+        self._keys = tuple(f"w_{i}" for i in range(len(ctx.node_ids)))
+
+    def decide(self, obs: Observation) -> Decision:
+        w = self._weights
+        best = game_weights(obs.csi, obs.rates_bps, self.max_weight, w)
+        dx, dy, delta, rule = capf_decide(
+            obs.relay_xy,
+            obs.heading,
+            obs.node_xy,
+            obs.csi,
+            w,
+            obs.throughput_bps,
+            obs.prev_throughput_bps,
+            self._delta_min,
+            self._inclusive,
+        )
+        info = dict(zip(self._keys, w.tolist(), strict=True))
+        info["rule"] = rule
+        info["delta_rad"] = delta
+        info["best_link"] = best
+        return Decision((dx, dy), info)
