@@ -20,6 +20,7 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import re
 import shutil
 import time
 from pathlib import Path
@@ -36,7 +37,9 @@ TABLES = ("trace", "links", "summary", "link_summary")
 
 
 def partition(scenario: str, strategy: str, seed: int) -> str:
-    return f"scenario={scenario}/strategy={strategy}/seed={seed}"
+    """The Hive partition path of a run; a ``module:Class`` strategy becomes ``module.Class``."""
+    safe = re.sub(r"[^A-Za-z0-9_.-]", ".", strategy)
+    return f"scenario={scenario}/strategy={safe}/seed={seed}"
 
 
 def write_atomic(path: Path, write) -> None:

@@ -266,7 +266,7 @@ class Scenario(_Model):
 def load_scenario(path: str | Path, overrides: typing.Sequence[str] = ()) -> Scenario:
     """Read, override and validate a scenario file. Raises :class:`ScenarioError`."""
     path = Path(path)
-    raw = read_yaml(path)
+    raw = resolve_extends(read_yaml(path), path)
     for item in overrides:
         apply_override(raw, item)
     return scenario_from_dict(raw, source=str(path))
@@ -297,6 +297,70 @@ def read_yaml(path: Path) -> dict[str, Any]:
         raise ScenarioError(f"{path}: a scenario must be a YAML mapping, got {type(data).__name__}")
     _check_size(data, str(path))
     return data
+
+
+def resolve_extends(raw: dict[str, Any], path: Path, seen: frozenset[Path] = frozenset()) -> dict:
+    """Merge a scenario onto the file its ``extends`` key names (relative to its own folder).
+
+    Mappings merge key by key; lists of mappings with ``id`` keys merge item by item on ``id``
+    (new ids are appended); any other value replaces the base's.
+    """
+    base_name = raw.pop("extends", None)
+    if base_name is None:
+        return raw
+    if not isinstance(base_name, str):
+        raise ScenarioError(f"{path}: extends must be a file name, got {base_name!r}")
+    base_path = (path.parent / base_name).resolve()
+    if base_path in seen or base_path == path.resolve():
+        raise ScenarioError(f"{path}: extends {base_name} makes a cycle")
+    base = resolve_extends(read_yaml(base_path), base_path, seen | {path.resolve()})
+    return _merge(base, raw)
+
+
+def _merge(base: Any, over: Any) -> Any:
+    if isinstance(base, dict) and isinstance(over, dict):
+        out = dict(base)
+        for key, value in over.items():
+            out[key] = _merge(base[key], value) if key in base else value
+        return out
+    if _is_id_list(base) and _is_id_list(over):
+        out = list(base)
+        index = {item["id"]: i for i, item in enumerate(out)}
+        for item in over:
+            if item["id"] in index:
+                out[index[item["id"]]] = _merge(out[index[item["id"]]], item)
+            else:
+                out.append(item)
+        return out
+    return over
+
+
+def _is_id_list(value: Any) -> bool:
+    return isinstance(value, list) and all(isinstance(v, dict) and "id" in v for v in value)
+
+
+def find_scenario(name_or_path: str | None) -> Path:
+    """A scenario file path: the bundled default, a bundled name (``paper-s2``) or a path."""
+    name = name_or_path or "default"
+    path = Path(name)
+    if path.suffix in (".yaml", ".yml") or path.exists():
+        return path
+    for folder in bundled_scenario_dirs():
+        candidate = folder / f"{name}.yaml"
+        if candidate.exists():
+            return candidate
+    names = ", ".join(bundled_scenarios()) or "none"
+    raise ScenarioError(f"{name}: no such scenario file, and not a bundled scenario ({names})")
+
+
+def bundled_scenario_dirs() -> list[Path]:
+    """Where bundled scenarios live: inside the wheel, or the source tree's scenarios/."""
+    here = Path(__file__).resolve().parent
+    return [d for d in (here / "_scenarios", here.parent / "scenarios") if d.is_dir()]
+
+
+def bundled_scenarios() -> list[str]:
+    return sorted({p.stem for d in bundled_scenario_dirs() for p in d.glob("*.yaml")})
 
 
 def _check_size(data: Any, source: str) -> None:

@@ -81,9 +81,30 @@ def simulate(
     a run that fails part-way leaves its recorded chunks readable and its manifest ``failed``.
     """
     s = with_run_settings(scenario, strategy, seed)
-    name = s.strategy
-    where = registry.info(name)
-    strat = registry.create(name, s.params_for(name))
+    origin = registry.info(s.strategy)
+    instance = registry.create(s.strategy, s.params_for(s.strategy))
+    return simulate_with(instance, s, out_dir=out_dir, progress=progress, origin=origin)
+
+
+def simulate_with(
+    strat,
+    s: Scenario,
+    *,
+    out_dir: str | Path = "results",
+    progress: Callable[[int], None] | None = None,
+    origin: registry.StrategyInfo | None = None,
+) -> RunResult:
+    """Run an already built strategy object on ``s`` (the scenario's strategy name is only
+    used when ``origin`` is given)."""
+    if origin is None:
+        cls = type(strat)
+        name = str(getattr(strat, "name", cls.__name__))
+        origin = registry.StrategyInfo(
+            name, f"{cls.__module__}:{cls.__qualname__}", cls.__module__.split(".")[0], ""
+        )
+        s = with_run_settings(s, name, None)
+    name = origin.name
+    where = origin
     world = World(s)
     ctx = make_context(s, world)
     provenance = {
@@ -123,9 +144,6 @@ def simulate(
     mean = world.achieved_sum / periods
     link_mean = world.links[RATE_SUM] / periods
     summary = {
-        "scenario_name": s.name,
-        "strategy_name": name,
-        "run_seed": s.seed,
         "periods": periods,
         "duration_s": periods * s.control_period_s,
         "mean_throughput_bps": mean,
@@ -134,6 +152,7 @@ def simulate(
         "us_per_period": wall / periods * 1e6,
         "config_hash": s.config_hash,
         "package_version": __version__,
+        "strategy_target": where.target,
         "strategy_distribution": where.distribution,
         "strategy_version": where.version,
         "n_mission_uavs": len(s.mission_uavs),

@@ -1,0 +1,193 @@
+"""The ``relaysim`` command line: run, validate, strategies, bench, schema.
+
+Every user mistake is a :class:`~relaysim.errors.RelaysimError`; it is printed as one line
+(``error: ...``) with exit status 1, never as a traceback.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+
+import click
+import yaml
+from rich.console import Console
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+from rich.table import Table
+
+from relaysim import __version__
+from relaysim.errors import RelaysimError
+
+out = Console()
+err = Console(stderr=True)
+
+
+class _Cli(click.Group):
+    def invoke(self, ctx: click.Context):
+        try:
+            return super().invoke(ctx)
+        except RelaysimError as exc:
+            click.echo(f"error: {exc}", err=True)
+            ctx.exit(1)
+
+
+@click.group(cls=_Cli, context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(__version__, prog_name="relaysim")
+def cli() -> None:
+    """Simulate trajectory-planning strategies for a high-altitude relay UAV.
+
+    Start with `relaysim run` (the bundled default scenario), then try
+    `relaysim run paper-s2 --strategy fixed`, and read results/ with pandas or DuckDB.
+    """
+
+
+def _scenario_options(f):
+    f = click.option("--set", "overrides", multiple=True, metavar="KEY.PATH=VALUE",
+                     help="Override a scenario value, e.g. duration.control_periods=20000 "
+                          "(repeatable; VALUE is YAML).")(f)
+    return f
+
+
+@cli.command()
+@click.argument("scenario", required=False, metavar="[SCENARIO]")
+@click.option("--strategy", "-s", metavar="NAME", help="Strategy to run (default: the scenario's).")
+@click.option("--seed", type=click.IntRange(min=0), help="Root random seed (default: the scenario's).")
+@_scenario_options
+@click.option("--out", "out_dir", default="results", show_default=True, metavar="DIR",
+              help="Results folder (a Parquet dataset).")
+@click.option("--quiet", "-q", is_flag=True, help="No progress bar and no summary table.")
+def run(scenario, strategy, seed, overrides, out_dir, quiet):
+    """Run one strategy on a scenario and write the results.
+
+    SCENARIO is a YAML file or the name of a bundled scenario (default, paper-s1, paper-s2,
+    paper-s2-weighted, paper-s3); without it the bundled default runs.
+    """
+    from relaysim.engine import simulate
+    from relaysim.scenario import find_scenario, load_scenario
+
+    path = find_scenario(scenario)
+    s = load_scenario(path, overrides)
+    total = s.duration.control_periods
+    started = time.perf_counter()
+    if quiet:
+        result = simulate(s, strategy=strategy, seed=seed, out_dir=out_dir)
+    else:
+        columns = (TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
+                   TextColumn("periods"), TextColumn("{task.fields[rate]}"), TimeRemainingColumn())
+        with Progress(*columns, console=err, transient=True) as bar:
+            task = bar.add_task(f"{s.name} / {strategy or s.strategy}", total=total, rate="")
+
+            def progress(done: int) -> None:
+                elapsed = time.perf_counter() - started
+                rate = f"{done / elapsed / 1e3:,.0f} k/s" if elapsed > 0 and done else ""
+                bar.update(task, completed=done, rate=rate)
+
+            result = simulate(s, strategy=strategy, seed=seed, out_dir=out_dir, progress=progress)
+    if not quiet:
+        _print_summary(result, path)
+
+
+def _print_summary(r, path) -> None:
+    t = Table(title=f"relaysim run: {r.scenario} / {r.strategy} / seed {r.seed}", show_header=False)
+    t.add_column("what", style="bold")
+    t.add_column("value", justify="right")
+    t.add_row("scenario file", str(path))
+    t.add_row("control periods", f"{r.periods:,} ({r.summary['duration_s']:,.0f} s simulated)")
+    t.add_row("mean throughput", f"{r.mean_throughput_bps:.4f} bit/s")
+    t.add_row("mean planned throughput", f"{r.mean_planned_throughput_bps:.4f} bit/s")
+    for node, rate in r.link_mean_rate_bps.items():
+        t.add_row(f"  link {node} mean rate", f"{rate:.4f} bit/s")
+    t.add_row("wall time", f"{r.wall_s:.2f} s ({r.summary['us_per_period']:.2f} µs / period)")
+    t.add_row("results", f"{r.out_dir}/  (trace, links, summary, link_summary, runs)")
+    out.print(t)
+
+
+@cli.command()
+@click.argument("file", metavar="FILE")
+@_scenario_options
+@click.option("--json", "as_json", is_flag=True, help="Print the resolved scenario as JSON.")
+def validate(file, overrides, as_json):
+    """Check a scenario file and print its resolved values (defaults filled in)."""
+    from relaysim.scenario import find_scenario, load_scenario
+
+    path = find_scenario(file)
+    s = load_scenario(path, overrides)
+    resolved = s.resolved()
+    if as_json:
+        click.echo(json.dumps(resolved, indent=2))
+        return
+    click.echo(f"# {path}: valid")
+    click.echo(yaml.safe_dump(resolved, sort_keys=False, default_flow_style=None, width=100), nl=False)
+
+
+@cli.command()
+def strategies():
+    """List every installed strategy: built-in and third-party alike."""
+    from relaysim import registry
+
+    t = Table(title="strategies (entry-point group relaysim.strategies)")
+    for col in ("name", "description", "package", "version", "entry point"):
+        t.add_column(col, overflow="fold")
+    for name in registry.available():
+        where = registry.info(name)
+        t.add_row(name, registry.describe(name), where.distribution, where.version, where.target)
+    out.print(t)
+
+
+@cli.command()
+@click.option("--scenario", default="paper-s2", show_default=True, help="Scenario to time.")
+@click.option("--strategies", "names", default="fixed,capf,capf-game", show_default=True,
+              help="Comma-separated strategies.")
+@click.option("--periods", default=200_000, show_default=True, type=click.IntRange(min=1000),
+              help="Control periods per timed run.")
+@click.option("--repeat", default=3, show_default=True, type=click.IntRange(min=1),
+              help="Timed runs per strategy (the median is reported).")
+@click.option("--every", default=100, show_default=True, type=click.IntRange(min=1),
+              help="record.every_periods for the timed runs.")
+@click.option("--memory", "memory_periods", type=click.IntRange(min=1000), default=None,
+              metavar="PERIODS", help="Also measure peak RSS of a fresh process running this "
+                                      "many periods, and a tenth of it (flat memory check).")
+def bench(scenario, names, periods, repeat, every, memory_periods):
+    """Time the control loop: microseconds per control period for each strategy.
+
+    A benchmark, not a test: results depend on the machine. Quote medians.
+    """
+    from relaysim.bench import peak_rss_mb, time_strategies
+
+    chosen = tuple(n.strip() for n in names.split(",") if n.strip())
+    with Progress(TextColumn("timing"), BarColumn(), MofNCompleteColumn(), console=err,
+                  transient=True) as bar:
+        task = bar.add_task("", total=len(chosen) * repeat)
+        timings = time_strategies(scenario, chosen, periods, repeat, every,
+                                  progress=lambda: bar.advance(task))
+    t = Table(title=f"relaysim bench: {scenario}, event mode, {periods:,} periods, "
+                    f"record every {every}, median of {repeat}")
+    for col in ("strategy", "µs / period (median)", "min", "max", "periods / s"):
+        t.add_column(col, justify="right")
+    for tm in timings:
+        t.add_row(tm.strategy, f"{tm.median_us:.2f}", f"{min(tm.us_per_period):.2f}",
+                  f"{max(tm.us_per_period):.2f}", f"{1e6 / tm.median_us:,.0f}")
+    out.print(t)
+    if memory_periods:
+        strategy = "capf" if "capf" in chosen else chosen[0]
+        small = peak_rss_mb(scenario, strategy, max(1000, memory_periods // 10))
+        big = peak_rss_mb(scenario, strategy, memory_periods)
+        out.print(f"peak RSS, {strategy}: {small:.0f} MB at {max(1000, memory_periods // 10):,} "
+                  f"periods, {big:.0f} MB at {memory_periods:,} periods")
+
+
+@cli.command()
+def schema():
+    """Print the JSON Schema of scenario files (for editors and validators)."""
+    from relaysim.scenario import Scenario
+
+    click.echo(json.dumps(Scenario.model_json_schema(), indent=2))
+
+
+def main() -> None:
+    try:
+        cli.main(prog_name="relaysim")
+    except KeyboardInterrupt:  # pragma: no cover - interactive
+        click.echo("interrupted", err=True)
+        sys.exit(130)
