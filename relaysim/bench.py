@@ -31,8 +31,9 @@ class Timing:
         return statistics.median(self.us_per_period)
 
 
-def time_strategies(scenario: str, strategies: tuple[str, ...], periods: int, repeat: int,
-                    every: int, progress=None) -> list[Timing]:
+def time_strategies(
+    scenario: str, strategies: tuple[str, ...], periods: int, repeat: int, every: int, progress=None
+) -> list[Timing]:
     """Median microseconds per control period of each strategy (recording every ``every``)."""
     overrides = [f"duration.control_periods={periods}", f"record.every_periods={every}"]
     s = load_scenario(find_scenario(scenario), overrides)

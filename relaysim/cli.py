@@ -43,9 +43,13 @@ def cli() -> None:
 
 
 def _scenario_options(f):
-    f = click.option("--set", "overrides", multiple=True, metavar="KEY.PATH=VALUE",
-                     help="Override a scenario value, e.g. duration.control_periods=20000 "
-                          "(repeatable; VALUE is YAML).")(f)
+    f = click.option(
+        "--set",
+        "overrides",
+        multiple=True,
+        metavar="KEY.PATH=VALUE",
+        help="Override a scenario value, e.g. duration.control_periods=20000 (repeatable; VALUE is YAML).",
+    )(f)
     return f
 
 
@@ -54,8 +58,14 @@ def _scenario_options(f):
 @click.option("--strategy", "-s", metavar="NAME", help="Strategy to run (default: the scenario's).")
 @click.option("--seed", type=click.IntRange(min=0), help="Root random seed (default: the scenario's).")
 @_scenario_options
-@click.option("--out", "out_dir", default="results", show_default=True, metavar="DIR",
-              help="Results folder (a Parquet dataset).")
+@click.option(
+    "--out",
+    "out_dir",
+    default="results",
+    show_default=True,
+    metavar="DIR",
+    help="Results folder (a Parquet dataset).",
+)
 @click.option("--quiet", "-q", is_flag=True, help="No progress bar and no summary table.")
 def run(scenario, strategy, seed, overrides, out_dir, quiet):
     """Run one strategy on a scenario and write the results.
@@ -73,8 +83,14 @@ def run(scenario, strategy, seed, overrides, out_dir, quiet):
     if quiet:
         result = simulate(s, strategy=strategy, seed=seed, out_dir=out_dir)
     else:
-        columns = (TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
-                   TextColumn("periods"), TextColumn("{task.fields[rate]}"), TimeRemainingColumn())
+        columns = (
+            TextColumn("[bold]{task.description}"),
+            BarColumn(),
+            MofNCompleteColumn(),
+            TextColumn("periods"),
+            TextColumn("{task.fields[rate]}"),
+            TimeRemainingColumn(),
+        )
         with Progress(*columns, console=err, transient=True) as bar:
             task = bar.add_task(f"{s.name} / {strategy or s.strategy}", total=total, rate="")
 
@@ -137,17 +153,43 @@ def strategies():
 
 @cli.command()
 @click.option("--scenario", default="paper-s2", show_default=True, help="Scenario to time.")
-@click.option("--strategies", "names", default="fixed,capf,capf-game", show_default=True,
-              help="Comma-separated strategies.")
-@click.option("--periods", default=200_000, show_default=True, type=click.IntRange(min=1000),
-              help="Control periods per timed run.")
-@click.option("--repeat", default=3, show_default=True, type=click.IntRange(min=1),
-              help="Timed runs per strategy (the median is reported).")
-@click.option("--every", default=100, show_default=True, type=click.IntRange(min=1),
-              help="record.every_periods for the timed runs.")
-@click.option("--memory", "memory_periods", type=click.IntRange(min=1000), default=None,
-              metavar="PERIODS", help="Also measure peak RSS of a fresh process running this "
-                                      "many periods, and a tenth of it (flat memory check).")
+@click.option(
+    "--strategies",
+    "names",
+    default="fixed,capf,capf-game",
+    show_default=True,
+    help="Comma-separated strategies.",
+)
+@click.option(
+    "--periods",
+    default=200_000,
+    show_default=True,
+    type=click.IntRange(min=1000),
+    help="Control periods per timed run.",
+)
+@click.option(
+    "--repeat",
+    default=3,
+    show_default=True,
+    type=click.IntRange(min=1),
+    help="Timed runs per strategy (the median is reported).",
+)
+@click.option(
+    "--every",
+    default=100,
+    show_default=True,
+    type=click.IntRange(min=1),
+    help="record.every_periods for the timed runs.",
+)
+@click.option(
+    "--memory",
+    "memory_periods",
+    type=click.IntRange(min=1000),
+    default=None,
+    metavar="PERIODS",
+    help="Also measure peak RSS of a fresh process running this "
+    "many periods, and a tenth of it (flat memory check).",
+)
 def bench(scenario, names, periods, repeat, every, memory_periods):
     """Time the control loop: microseconds per control period for each strategy.
 
@@ -156,25 +198,36 @@ def bench(scenario, names, periods, repeat, every, memory_periods):
     from relaysim.bench import peak_rss_mb, time_strategies
 
     chosen = tuple(n.strip() for n in names.split(",") if n.strip())
-    with Progress(TextColumn("timing"), BarColumn(), MofNCompleteColumn(), console=err,
-                  transient=True) as bar:
+    with Progress(
+        TextColumn("timing"), BarColumn(), MofNCompleteColumn(), console=err, transient=True
+    ) as bar:
         task = bar.add_task("", total=len(chosen) * repeat)
-        timings = time_strategies(scenario, chosen, periods, repeat, every,
-                                  progress=lambda: bar.advance(task))
-    t = Table(title=f"relaysim bench: {scenario}, event mode, {periods:,} periods, "
-                    f"record every {every}, median of {repeat}")
+        timings = time_strategies(
+            scenario, chosen, periods, repeat, every, progress=lambda: bar.advance(task)
+        )
+    t = Table(
+        title=f"relaysim bench: {scenario}, event mode, {periods:,} periods, "
+        f"record every {every}, median of {repeat}"
+    )
     for col in ("strategy", "µs / period (median)", "min", "max", "periods / s"):
         t.add_column(col, justify="right")
     for tm in timings:
-        t.add_row(tm.strategy, f"{tm.median_us:.2f}", f"{min(tm.us_per_period):.2f}",
-                  f"{max(tm.us_per_period):.2f}", f"{1e6 / tm.median_us:,.0f}")
+        t.add_row(
+            tm.strategy,
+            f"{tm.median_us:.2f}",
+            f"{min(tm.us_per_period):.2f}",
+            f"{max(tm.us_per_period):.2f}",
+            f"{1e6 / tm.median_us:,.0f}",
+        )
     out.print(t)
     if memory_periods:
         strategy = "capf" if "capf" in chosen else chosen[0]
         small = peak_rss_mb(scenario, strategy, max(1000, memory_periods // 10))
         big = peak_rss_mb(scenario, strategy, memory_periods)
-        out.print(f"peak RSS, {strategy}: {small:.0f} MB at {max(1000, memory_periods // 10):,} "
-                  f"periods, {big:.0f} MB at {memory_periods:,} periods")
+        out.print(
+            f"peak RSS, {strategy}: {small:.0f} MB at {max(1000, memory_periods // 10):,} "
+            f"periods, {big:.0f} MB at {memory_periods:,} periods"
+        )
 
 
 @cli.command()

@@ -1,14 +1,11 @@
 """Fixed cruise: the relay orbits a fixed circle at cruise speed, whatever the CSI says.
 
-Guidance is a Lyapunov vector field (Lawrence, Frew & Pisano 2003): the desired direction at
-offset ``p`` from the centre, distance ``r``, orbit radius ``R`` is
-
-    v = -(r^2 - R^2) p  +/-  2 r R J p,    J p = (-p_y, p_x)
-
-(+ anticlockwise, - clockwise), which spirals onto the circle from anywhere and is tangent on it.
+Guidance is a circular-orbit vector field (Nelson et al., "Vector field path following for
+miniature air vehicles", IEEE T-RO 2007): at distance ``r`` from the centre of an orbit of radius
+``R`` the desired course is the orbit tangent turned towards the circle by
+``phi = atan(k (r - R) / R)``: tangent on the circle, nearly radial far from it, so the relay
+joins the orbit from anywhere (including its centre) and stays on it.
 """
-
-from __future__ import annotations
 
 import math
 from typing import ClassVar
@@ -21,7 +18,13 @@ from relaysim.strategy import Decision, Observation, StrategyContext
 
 @kernel
 def orbit_direction(
-    relay_xy: np.ndarray, heading: np.ndarray, cx: float, cy: float, radius: float, sign: float
+    relay_xy: np.ndarray,
+    heading: np.ndarray,
+    cx: float,
+    cy: float,
+    radius: float,
+    sign: float,
+    gain: float,
 ) -> tuple[float, float, float]:
     """(dx, dy, radial error) onto a circle of ``radius`` about ``(cx, cy)``; ``sign`` +1 is
     anticlockwise, -1 clockwise. At the exact centre the current heading is kept."""
@@ -29,9 +32,11 @@ def orbit_direction(
     r = math.sqrt(px * px + py * py)
     if r == 0.0:
         return heading[0], heading[1], -radius
-    radial = -(r * r - radius * radius)
-    tangential = sign * 2.0 * r * radius
-    return radial * px - tangential * py, radial * py + tangential * px, r - radius
+    ux, uy = px / r, py / r  # outward radial unit vector
+    tx, ty = -sign * uy, sign * ux  # tangent in the direction of travel
+    phi = math.atan(gain * (r - radius) / radius)
+    c, s = math.cos(phi), math.sin(phi)
+    return c * tx - s * ux, c * ty - s * uy, r - radius
 
 
 class FixedCruise:
@@ -44,11 +49,15 @@ class FixedCruise:
         radius_m: float = 5_000.0,
         center_xy_m: tuple[float, float] | None = None,
         clockwise: bool = False,
+        convergence_gain: float = 4.0,
     ) -> None:
         if not (radius_m > 0 and math.isfinite(radius_m)):
             raise ValueError(f"radius_m must be a positive number, got {radius_m}")
         self.radius_m = float(radius_m)
         self.center_xy_m = None if center_xy_m is None else tuple(map(float, center_xy_m))
+        if not (convergence_gain > 0 and math.isfinite(convergence_gain)):
+            raise ValueError(f"convergence_gain must be a positive number, got {convergence_gain}")
+        self.convergence_gain = float(convergence_gain)
         self._sign = -1.0 if clockwise else 1.0
         self._cx = self._cy = 0.0
 
@@ -58,6 +67,6 @@ class FixedCruise:
 
     def decide(self, obs: Observation) -> Decision:
         dx, dy, err = orbit_direction(
-            obs.relay_xy, obs.heading, self._cx, self._cy, self.radius_m, self._sign
+            obs.relay_xy, obs.heading, self._cx, self._cy, self.radius_m, self._sign, self.convergence_gain
         )
         return Decision((dx, dy), {"radial_error_m": err})

@@ -1,0 +1,76 @@
+"""Shared fixtures: a tiny scenario (as a dict, a file and a model) and a results folder."""
+
+from __future__ import annotations
+
+import copy
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import yaml
+
+from relaysim.scenario import scenario_from_dict
+
+ROOT = Path(__file__).resolve().parents[1]
+
+TINY = {
+    "name": "tiny",
+    "seed": 3,
+    "strategy": "capf",
+    "duration": {"control_periods": 2000},
+    "relay": {"start_xy_m": [150000.0, 0.0]},
+    "rates": "table2",
+    "record": {"every_periods": 10, "chunk_rows": 64},
+    "mission_uavs": [
+        {
+            "id": "m1",
+            "altitude_m": 5000,
+            "path": {
+                "kind": "rectangle",
+                "center_xy_m": [360000, 20000],
+                "size_m": [40000, 30000],
+                "speed_mps": 80,
+                "clockwise": True,
+            },
+        },
+        {
+            "id": "m2",
+            "altitude_m": 7000,
+            "path": {"kind": "circle", "center_xy_m": [340000, -50000], "radius_m": 15000, "speed_mps": 90},
+        },
+    ],
+}
+
+
+@pytest.fixture
+def tiny_dict() -> dict:
+    return copy.deepcopy(TINY)
+
+
+@pytest.fixture
+def tiny(tiny_dict):
+    return scenario_from_dict(tiny_dict)
+
+
+@pytest.fixture
+def tiny_file(tmp_path, tiny_dict) -> Path:
+    path = tmp_path / "tiny.yaml"
+    path.write_text(yaml.safe_dump(tiny_dict))
+    return path
+
+
+def relaysim_command() -> list[str]:
+    """The installed console script (what a user runs), else ``python -m relaysim``."""
+    exe = shutil.which(
+        "relaysim", path=os.path.dirname(sys.executable) + os.pathsep + os.environ.get("PATH", "")
+    )
+    return [exe] if exe else [sys.executable, "-m", "relaysim"]
+
+
+def run_cli(*args: str, cwd: Path | None = None, env: dict | None = None) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [*relaysim_command(), *args], capture_output=True, text=True, cwd=cwd, env=env, timeout=600
+    )
