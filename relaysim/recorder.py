@@ -137,33 +137,39 @@ class Recorder:
         self._manifest("running")
 
     def start_columns(self, info_keys: tuple[str, ...]) -> None:
-        """Fix the trace schema once the strategy's first decision shows its info keys."""
+        """Fix the trace schema. Called with the strategy's info keys at its first decision; if
+        periods were recorded before it (CSI latency), their info columns are NaN."""
+        if self.trace is not None:
+            self._add_info_columns(info_keys)
+            return
         self.info_keys = info_keys
         trace = {
-            "tick": np.int64,
-            "time_s": np.float64,
-            "relay_x_m": np.float64,
-            "relay_y_m": np.float64,
-            "heading_deg": np.float64,
-            "throughput_bps": np.float64,
-            "planned_throughput_bps": np.float64,
-            "sum_csi": np.float64,
+            "tick": np.int64, "time_s": np.float64, "relay_x_m": np.float64,
+            "relay_y_m": np.float64, "heading_deg": np.float64, "throughput_bps": np.float64,
+            "planned_throughput_bps": np.float64, "sum_csi": np.float64,
         }
         trace.update({f"info_{k}": np.float64 for k in info_keys})
         self.trace = _Columns(self.out / "trace" / self.part, trace, self.chunk_rows, self.metadata)
         if self.links_enabled:
             links = {
-                "tick": np.int64,
-                "time_s": np.float64,
-                "link": np.int16,
-                "csi": np.float64,
-                "csi_reported": np.float64,
-                "rate_bps": np.float64,
-                "distance_m": np.float64,
+                "tick": np.int64, "time_s": np.float64, "link": np.int16, "csi": np.float64,
+                "csi_reported": np.float64, "rate_bps": np.float64, "distance_m": np.float64,
                 "csi_age_s": np.float64,
             }
             cap = self.chunk_rows * len(self.node_ids)
             self.links = _Columns(self.out / "links" / self.part, links, cap, self.metadata)
+
+    def _add_info_columns(self, info_keys: tuple[str, ...]) -> None:
+        new = [k for k in info_keys if k not in self.info_keys]
+        if not new:
+            return
+        if self.trace.parts:
+            # Whole parts without these columns are on disk already; a dataset must keep one
+            # schema, so the columns are left out rather than written inconsistently.
+            return
+        for k in new:
+            self.trace.cols[f"info_{k}"] = np.full(self.trace.capacity, np.nan)
+        self.info_keys = (*self.info_keys, *new)
 
     def row(
         self,

@@ -422,7 +422,8 @@ def scenario_from_dict(raw: dict[str, Any], source: str = "<scenario>") -> Scena
 
 def _first_error(exc: ValidationError, source: str) -> str:
     errors = exc.errors(include_url=False)
-    err = errors[0]
+    # A union reports one error per member; the literal member's is rarely the useful one.
+    err = next((e for e in errors if e["type"] != "literal_error"), errors[0])
     loc = err["loc"]
     where = _format_loc(loc)
     if err["type"] == "extra_forbidden":

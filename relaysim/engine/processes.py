@@ -194,7 +194,7 @@ def control(
     yield At(env, 0, CONTROL)
     try:
         for k in range(periods):  # noqa: B007 - k is read in finally
-            t_s = k * dt_s
+            t_s = k * dt_us / US  # the same float as the CSI process's env.now / US
             if world.true_tick != k:
                 world.true_link_state(k)
             psi = world.planned_psi
@@ -252,7 +252,7 @@ def record(env: Environment, world: World, recorder, every: int, dt_us: int, end
             recorder.start_columns(())
         recorder.row(
             k,
-            k * world.dt_s,
+            k * dt_us / US,
             relay[X0],
             relay[Y0],
             math.degrees(math.atan2(relay[HY], relay[HX])),

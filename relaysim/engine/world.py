@@ -198,6 +198,7 @@ class World:
         #: [lower bound of each mode; its rate]: shape (2, modes)
         self.table = np.stack([s.rate_table.lower_bounds, s.rate_table.rates_bps])
         self.dt_s = s.control_period_s
+        self.dt_us = round(s.control_period_s * 1e6)
         coherence = s.channel.coherence_time_s
         rho = 0.0 if coherence == 0 else math.exp(-s.control_period_s / coherence)
         kdb = [s.channel.k_factor_gs_db] + [s.channel.k_factor_air_db] * (n - 1)
@@ -225,7 +226,7 @@ class World:
 
     def fill_block(self, k0: int, periods: int) -> None:
         """Positions and fading for control periods ``k0 .. k0+periods-1``."""
-        t = (k0 + np.arange(periods)) * self.dt_s
+        t = (k0 + np.arange(periods)) * self.dt_us / 1e6  # as the engine computes times
         self.node_xy_block = np.ascontiguousarray(np.stack([p.positions(t) for p in self.paths], axis=1))
         self.fade_block = np.ascontiguousarray(np.stack([f.next_block(periods) for f in self.fading], axis=1))
         self.block_start = k0
