@@ -115,8 +115,8 @@ def _print_summary(r, path) -> None:
     for node, rate in r.link_mean_rate_bps.items():
         t.add_row(f"  link {node} mean rate", f"{rate:.4f} bit/s")
     t.add_row("wall time", f"{r.wall_s:.2f} s ({r.summary['us_per_period']:.2f} µs / period)")
-    t.add_row("results", f"{r.out_dir}/  (trace, links, summary, link_summary, runs)")
     out.print(t)
+    out.print(f"results: {r.out_dir}/ (tables trace, links, summary, link_summary; runs/)", soft_wrap=True)
 
 
 @cli.command()

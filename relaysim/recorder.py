@@ -144,16 +144,26 @@ class Recorder:
             return
         self.info_keys = info_keys
         trace = {
-            "tick": np.int64, "time_s": np.float64, "relay_x_m": np.float64,
-            "relay_y_m": np.float64, "heading_deg": np.float64, "throughput_bps": np.float64,
-            "planned_throughput_bps": np.float64, "sum_csi": np.float64,
+            "tick": np.int64,
+            "time_s": np.float64,
+            "relay_x_m": np.float64,
+            "relay_y_m": np.float64,
+            "heading_deg": np.float64,
+            "throughput_bps": np.float64,
+            "planned_throughput_bps": np.float64,
+            "sum_csi": np.float64,
         }
         trace.update({f"info_{k}": np.float64 for k in info_keys})
         self.trace = _Columns(self.out / "trace" / self.part, trace, self.chunk_rows, self.metadata)
         if self.links_enabled:
             links = {
-                "tick": np.int64, "time_s": np.float64, "link": np.int16, "csi": np.float64,
-                "csi_reported": np.float64, "rate_bps": np.float64, "distance_m": np.float64,
+                "tick": np.int64,
+                "time_s": np.float64,
+                "link": np.int16,
+                "csi": np.float64,
+                "csi_reported": np.float64,
+                "rate_bps": np.float64,
+                "distance_m": np.float64,
                 "csi_age_s": np.float64,
             }
             cap = self.chunk_rows * len(self.node_ids)

@@ -290,7 +290,10 @@ def read_yaml(path: Path) -> dict[str, Any]:
     except yaml.MarkedYAMLError as exc:
         mark = exc.problem_mark or exc.context_mark
         where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark else ""
-        raise ScenarioError(f"{path}: YAML syntax error at {where}{exc.problem}") from None
+        context = ""
+        if exc.context and exc.context_mark and exc.context_mark is not mark:
+            context = f" ({exc.context} started at line {exc.context_mark.line + 1})"
+        raise ScenarioError(f"{path}: YAML syntax error at {where}{exc.problem}{context}") from None
     except yaml.YAMLError as exc:
         raise ScenarioError(f"{path}: YAML error: {exc}") from None
     if not isinstance(data, dict):

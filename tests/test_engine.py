@@ -83,8 +83,6 @@ def test_same_seed_same_data_different_seed_different_fading(tiny, tmp_path):
 
 def fading(r, channel: ChannelModel) -> np.ndarray:
     links = r.links.sort_values(["tick", "link"])
-    alt = channel.node_altitudes_m[links.link.to_numpy()]
-    del alt
     return (links.csi / channel.snr_mean(links.distance_m)).to_numpy()
 
 

@@ -28,13 +28,18 @@ def test_tiny_is_valid_and_resolves_defaults(tiny):
 
 def test_unknown_key_suggests_the_nearest(tiny_dict):
     tiny_dict["relay"]["sped_mps"] = 30
-    with pytest.raises(ScenarioError, match=r"t.yaml: relay.sped_mps: unknown key 'sped_mps'; did you mean 'speed_mps'\?"):
+    with pytest.raises(
+        ScenarioError, match=r"t.yaml: relay.sped_mps: unknown key 'sped_mps'; did you mean 'speed_mps'\?"
+    ):
         scenario_from_dict(tiny_dict, source="t.yaml")
 
 
 def test_unknown_key_inside_a_path(tiny_dict):
     tiny_dict["mission_uavs"][0]["path"]["spede_mps"] = 30
-    with pytest.raises(ScenarioError, match=r"mission_uavs\[0\]\.path\.spede_mps: unknown key 'spede_mps'; did you mean 'speed_mps'"):
+    with pytest.raises(
+        ScenarioError,
+        match=r"mission_uavs\[0\]\.path\.spede_mps: unknown key 'spede_mps'; did you mean 'speed_mps'",
+    ):
         scenario_from_dict(tiny_dict, source="t.yaml")
 
 
@@ -133,8 +138,12 @@ def test_overrides_parse_yaml_values(tiny_dict):
 
 @pytest.mark.parametrize(
     ("item", "match"),
-    [("duration", "KEY.PATH=VALUE"), ("mission_uavs.7.weight=1", "not an index"),
-     ("seed.x=1", "is a value"), ("relay.speed_mps=[1", "not valid YAML")],
+    [
+        ("duration", "KEY.PATH=VALUE"),
+        ("mission_uavs.7.weight=1", "not an index"),
+        ("seed.x=1", "is a value"),
+        ("relay.speed_mps=[1", "not valid YAML"),
+    ],
 )
 def test_bad_overrides(tiny_dict, item, match):
     with pytest.raises(ScenarioError, match=match):
@@ -150,7 +159,8 @@ def test_override_of_an_unknown_key_is_caught_by_validation(tiny_dict):
 def test_extends_merges_mission_uavs_by_id(tmp_path, tiny_dict):
     (tmp_path / "base.yaml").write_text(yaml.safe_dump(tiny_dict))
     (tmp_path / "child.yaml").write_text(
-        "extends: base.yaml\nname: child\nmission_uavs:\n  - {id: m2, weight: 0.5}\n")
+        "extends: base.yaml\nname: child\nmission_uavs:\n  - {id: m2, weight: 0.5}\n"
+    )
     s = load_scenario(tmp_path / "child.yaml")
     assert s.name == "child"
     assert [u.weight for u in s.mission_uavs] == [1.0, 0.5]

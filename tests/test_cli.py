@@ -1,0 +1,138 @@
+"""The command line, as a user meets it: help everywhere, runs, and one-line errors."""
+
+import json
+
+import pandas as pd
+import pytest
+import yaml
+from click.testing import CliRunner
+
+from relaysim.cli import cli
+
+from .conftest import run_cli
+
+COMMANDS = ["run", "validate", "strategies", "bench", "schema"]
+
+
+@pytest.mark.parametrize("command", [[], *[[c] for c in COMMANDS]])
+def test_help_everywhere(command):
+    result = CliRunner().invoke(cli, [*command, "--help"])
+    assert result.exit_code == 0 and "Usage:" in result.output
+
+
+def test_run_prints_a_summary_and_writes_parquet(tiny_file, tmp_path):
+    out = tmp_path / "out"
+    result = CliRunner().invoke(
+        cli,
+        ["run", str(tiny_file), "--out", str(out), "--seed", "11", "--set", "duration.control_periods=1500"],
+    )
+    assert result.exit_code == 0, result.output
+    for text in ("mean throughput", "link m1 mean rate", "wall time", "1,500", str(out)):
+        assert text in result.output
+    summary = pd.read_parquet(out / "summary")
+    assert summary.seed.tolist() == [11] and summary.periods.tolist() == [1500]
+
+
+def test_run_quiet_and_strategy(tiny_file, tmp_path):
+    result = CliRunner().invoke(cli, ["run", str(tiny_file), "-q", "-s", "fixed", "--out", str(tmp_path)])
+    assert result.exit_code == 0 and result.output == ""
+    assert (tmp_path / "trace" / "scenario=tiny" / "strategy=fixed" / "seed=3").is_dir()
+
+
+def test_validate_prints_resolved_values(tiny_file):
+    result = CliRunner().invoke(cli, ["validate", str(tiny_file), "--set", "csi.latency_s=0.02"])
+    assert result.exit_code == 0
+    doc = yaml.safe_load(result.output)
+    assert doc["csi"]["latency_s"] == 0.02 and doc["derived"]["snr_ref"] == 7.84
+    as_json = json.loads(CliRunner().invoke(cli, ["validate", str(tiny_file), "--json"]).output)
+    assert as_json["channel"]["range_m"] == 300000.0
+
+
+def test_strategies_lists_builtins():
+    result = CliRunner().invoke(cli, ["strategies"])
+    for name in ("fixed", "capf", "capf-game", "relaysim"):
+        assert name in result.output
+
+
+def test_schema_is_json_schema():
+    doc = json.loads(CliRunner().invoke(cli, ["schema"]).output)
+    assert doc["title"] == "Scenario" and "relay" in doc["properties"]
+
+
+def test_bench_small():
+    result = CliRunner().invoke(
+        cli,
+        [
+            "bench",
+            "--scenario",
+            "default",
+            "--periods",
+            "2000",
+            "--repeat",
+            "1",
+            "--strategies",
+            "fixed,capf",
+        ],
+    )
+    assert result.exit_code == 0, result.output
+    assert "µs / period" in result.output and "capf" in result.output
+
+
+def write(tmp_path, text, name="s.yaml"):
+    p = tmp_path / name
+    p.write_text(text)
+    return str(p)
+
+
+BAD = [
+    (["run", "/nonexistent/scenario.yaml"], "no such scenario file"),
+    (["run", "no-such-bundled-name"], "not a bundled scenario"),
+    (["run", "{tiny}", "--strategy", "nope"], "unknown strategy 'nope'"),
+    (["run", "{tiny}", "--strategy", "no_mod_xyz:Cls"], "cannot load strategy"),
+    (["run", "{tiny}", "--set", "relay.speed_mps=-3"], "relay.speed_mps"),
+    (["run", "{tiny}", "--set", "relay.sped_mps=3"], "did you mean 'speed_mps'"),
+    (["run", "{tiny}", "--set", "rates.thresholds=[3,2,1]"], "rates"),
+    (["run", "{tiny}", "--set", "channel.range_m=.nan"], "finite"),
+    (["run", "{tiny}", "--set", "duration"], "KEY.PATH=VALUE"),
+    (["run", "{tiny}", "--out", "{blocked}/results"], "cannot write results"),
+    (["validate", "{broken}"], "while parsing a flow sequence started at line 2"),
+]
+
+
+@pytest.mark.parametrize(("args", "expected"), BAD)
+def test_bad_input_is_one_line_and_a_non_zero_exit(tmp_path, tiny_file, args, expected):
+    blocked = tmp_path / "blocked"
+    blocked.write_text("")
+    broken = write(tmp_path, "name: x\nrelay: [1, 2\n")
+    args = [a.format(tiny=tiny_file, blocked=blocked, broken=broken) for a in args]
+    result = run_cli(*args, cwd=tmp_path)
+    assert result.returncode == 1
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: ") and expected in lines[0], result.stderr
+    assert "Traceback" not in result.stderr + result.stdout
+
+
+def test_a_failing_plugin_is_one_line(tmp_path, tiny_file):
+    (tmp_path / "boom.py").write_text(
+        "from relaysim.strategy import Decision\n"
+        "class Boom:\n    name = 'boom'\n    def reset(self, ctx): pass\n"
+        "    def decide(self, obs):\n        if obs.tick == 50: raise RuntimeError('kaput')\n"
+        "        return Decision((1.0, 0.0))\n"
+    )
+    env = {**__import__("os").environ, "PYTHONPATH": str(tmp_path)}
+    result = run_cli(
+        "run", str(tiny_file), "--strategy", "boom:Boom", "--out", str(tmp_path / "o"), cwd=tmp_path, env=env
+    )
+    assert result.returncode == 1
+    assert result.stderr.strip() == (
+        "error: strategy 'boom:Boom' failed at control period 50: RuntimeError: kaput"
+    )
+    manifest = json.loads(next((tmp_path / "o" / "runs").rglob("manifest.json")).read_text())
+    assert manifest["status"] == "failed"
+
+
+def test_default_run_through_the_console_script(tmp_path):
+    result = run_cli("run", "--set", "duration.control_periods=3000", cwd=tmp_path)
+    assert result.returncode == 0, result.stderr
+    assert "default / capf / seed 1" in result.stdout
+    assert (tmp_path / "results" / "summary" / "scenario=default").is_dir()

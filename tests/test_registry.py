@@ -1,0 +1,145 @@
+"""Strategy discovery: real and fake entry points, helpful errors, a real third-party package."""
+
+import importlib.metadata as md
+import shutil
+import subprocess
+import sys
+import tomllib
+from pathlib import Path
+
+import pytest
+
+from relaysim import registry
+from relaysim.engine import simulate
+from relaysim.errors import StrategyLoadError, StrategyNotFoundError
+from relaysim.results import load_results
+from relaysim.testing import check_strategy
+
+from .conftest import ROOT, run_cli
+
+EXAMPLE = ROOT / "examples" / "relaysim-weakest-link"
+
+
+@pytest.fixture(autouse=True)
+def fresh_registry():
+    registry.refresh()
+    yield
+    registry.refresh()
+
+
+def fake_entry_points(monkeypatch, *eps: md.EntryPoint):
+    def entry_points(group=None):
+        assert group == registry.GROUP
+        return md.EntryPoints(eps)
+
+    monkeypatch.setattr(registry, "entry_points", entry_points)
+
+
+def test_builtins_are_found_through_entry_points():
+    assert {"fixed", "capf", "capf-game"} <= set(registry.available())
+    info = registry.info("capf")
+    assert info.target == "strategies.capf:Capf" and info.distribution == "relaysim"
+
+
+def test_unknown_name_lists_the_installed_ones():
+    with pytest.raises(
+        StrategyNotFoundError, match=r"unknown strategy 'cpaf'; did you mean 'capf'\? installed: .*capf-game"
+    ):
+        registry.load("cpaf")
+
+
+def test_import_failure_names_the_entry_point_and_the_cause(monkeypatch):
+    fake_entry_points(monkeypatch, md.EntryPoint("broken", "no_such_module_xyz:Thing", registry.GROUP))
+    with pytest.raises(
+        StrategyLoadError,
+        match=r"'broken' \(entry point no_such_module_xyz:Thing\) failed to load: ModuleNotFoundError",
+    ):
+        registry.load("broken")
+
+
+def test_duplicate_names_warn_and_the_first_wins(monkeypatch):
+    fake_entry_points(
+        monkeypatch,
+        md.EntryPoint("capf", "strategies.capf:Capf", registry.GROUP),
+        md.EntryPoint("capf", "other.mod:Capf", registry.GROUP),
+    )
+    with pytest.warns(RuntimeWarning, match="registered twice"):
+        assert registry.available() == ["capf"]
+    assert registry.load("capf").__name__ == "Capf"
+
+
+def test_bad_parameters_are_a_load_error():
+    with pytest.raises(StrategyLoadError, match="rejected its parameters"):
+        registry.create("capf", {"no_such_param": 1})
+    with pytest.raises(StrategyLoadError, match="radius_m must be a positive number"):
+        registry.create("fixed", {"radius_m": -5})
+
+
+def test_module_colon_class_names_work_without_registration():
+    assert registry.load("strategies.capf:Capf").name == "capf"
+    with pytest.raises(StrategyLoadError, match="cannot load strategy 'nope.mod:X'"):
+        registry.load("nope.mod:X")
+
+
+def test_importing_relaysim_loads_no_strategy():
+    code = "import relaysim, sys; print(any(m.startswith('strategies') for m in sys.modules))"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"
+
+
+def install_as_distribution(target: Path) -> None:
+    """Put the example package on a path with real .dist-info metadata, as pip would, read
+    from its own pyproject.toml (so the docs' package is what is tested)."""
+    meta = tomllib.loads((EXAMPLE / "pyproject.toml").read_text())["project"]
+    shutil.copytree(EXAMPLE / "relaysim_weakest_link", target / "relaysim_weakest_link")
+    info = target / f"relaysim_weakest_link-{meta['version']}.dist-info"
+    info.mkdir()
+    (info / "METADATA").write_text(
+        f"Metadata-Version: 2.1\nName: {meta['name']}\nVersion: {meta['version']}\n"
+    )
+    eps = meta["entry-points"]["relaysim.strategies"]
+    (info / "entry_points.txt").write_text(
+        "[relaysim.strategies]\n" + "".join(f"{k} = {v}\n" for k, v in eps.items())
+    )
+
+
+def test_third_party_package_through_a_real_entry_point(tmp_path, monkeypatch, tiny):
+    install_as_distribution(tmp_path / "site")
+    monkeypatch.syspath_prepend(str(tmp_path / "site"))
+    registry.refresh()
+    info = registry.info("weakest-link")
+    assert (info.distribution, info.version) == ("relaysim-weakest-link", "0.2.0")
+    cls = registry.load("weakest-link")
+    check_strategy(cls, {"deadband_m": 500.0})
+    tiny_sel = tiny.model_copy(
+        update={"strategy": "weakest-link", "strategy_params": {"weakest-link": {"deadband_m": 500.0}}}
+    )
+    simulate(tiny_sel, out_dir=tmp_path / "out")
+    assert load_results(tmp_path / "out").trace.strategy.unique().tolist() == ["weakest-link"]
+
+
+@pytest.mark.slow
+def test_pip_installed_plugin_is_listed_and_runs(tmp_path, tiny_file):
+    """The whole plugin-author path: pip install the example package, then use the CLI."""
+    site = tmp_path / "site"
+    subprocess.run(
+        [sys.executable, "-m", "pip", "install", "--quiet", "--no-deps", "--target", str(site), str(EXAMPLE)],
+        check=True,
+        capture_output=True,
+        timeout=300,
+    )
+    env = {**__import__("os").environ, "PYTHONPATH": str(site)}
+    listed = run_cli("strategies", env=env)
+    assert listed.returncode == 0 and "weakest-link" in listed.stdout and "0.2.0" in listed.stdout
+    ran = run_cli(
+        "run",
+        str(tiny_file),
+        "--strategy",
+        "weakest-link",
+        "--quiet",
+        "--out",
+        str(tmp_path / "out"),
+        env=env,
+    )
+    assert ran.returncode == 0, ran.stderr
+    assert (tmp_path / "out" / "trace" / "scenario=tiny" / "strategy=weakest-link").is_dir()
