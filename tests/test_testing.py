@@ -34,13 +34,22 @@ def test_a_good_strategy_passes():
         (variant(decide=lambda self, obs: Decision((0.0, 0.0))), "not finite and non-zero"),
         (variant(decide=lambda self, obs: Decision((1.0, 2.0, 3.0))), "shape (3,)"),
         (variant(decide=lambda self, obs: Decision((1.0, 0.0), {"x": "high"})), "is not a number"),
-        (variant(decide=lambda self, obs: Decision((1.0, 0.0), {f"k{obs.tick % 2}": 1.0})), "info keys changed"),
-        (variant(decide=lambda self, obs: (obs.csi.__setitem__(0, 9.0), Decision((1.0, 0.0)))[1]),
-         "wrote into the observation"),
+        (
+            variant(decide=lambda self, obs: Decision((1.0, 0.0), {f"k{obs.tick % 2}": 1.0})),
+            "info keys changed",
+        ),
+        (
+            variant(decide=lambda self, obs: (obs.csi.__setitem__(0, 9.0), Decision((1.0, 0.0)))[1]),
+            "wrote into the observation",
+        ),
         (variant(decide=lambda self, obs: Decision((1.0, random.random()))), "decided differently"),
         (variant(reset=lambda self, ctx: 1 / 0), "reset(ctx) raised ZeroDivisionError"),
-        (variant(decide=lambda self, obs: Decision((obs.csi_age_s[0] + 1.0, 1.0)) if obs.tick < 2
-                 else 1 / 0), "decide() raised ZeroDivisionError"),
+        (
+            variant(
+                decide=lambda self, obs: Decision((obs.csi_age_s[0] + 1.0, 1.0)) if obs.tick < 2 else 1 / 0
+            ),
+            "decide() raised ZeroDivisionError",
+        ),
     ],
 )
 def test_contract_breaches_are_reported(cls, problem):

@@ -1,0 +1,59 @@
+"""The docs run: the code blocks of docs/results.md and docs/plugins.md, and the README's
+example error, executed as a reader would."""
+
+import os
+import re
+import shlex
+import sys
+
+import pytest
+
+from .conftest import ROOT, run_cli
+
+
+def blocks(path, lang):
+    return re.findall(rf"```{lang}\n(.*?)```", (ROOT / path).read_text(), flags=re.S)
+
+
+def test_results_doc_examples_run(tmp_path, monkeypatch, capsys):
+    for block in blocks("docs/results.md", "bash"):
+        for line in block.strip().splitlines():
+            args = shlex.split(line)
+            assert args[0] == "relaysim"
+            done = run_cli(*args[1:], cwd=tmp_path)
+            assert done.returncode == 0, done.stderr
+    monkeypatch.chdir(tmp_path)
+    python = blocks("docs/results.md", "python")
+    assert len(python) == 3
+    for code in python:
+        exec(compile(code, "docs/results.md", "exec"), {})
+    printed = capsys.readouterr().out
+    assert "capf" in printed and "fixed" in printed and "complete" in printed
+
+
+def test_plugins_doc_check_block_runs(monkeypatch):
+    monkeypatch.syspath_prepend(str(ROOT / "examples" / "relaysim-weakest-link"))
+    code = [b for b in blocks("docs/plugins.md", "python") if "check_strategy(" in b]
+    assert code
+    exec(compile(code[0], "docs/plugins.md", "exec"), {})
+
+
+def test_plugins_doc_shows_the_example_package_as_it_is():
+    shown = [b for b in blocks("docs/plugins.md", "python") if "class WeakestLink" in b][0]
+    source = (ROOT / "examples/relaysim-weakest-link/relaysim_weakest_link/__init__.py").read_text()
+    assert shown.strip().splitlines()[-1] in source
+    assert shown[shown.index("class WeakestLink") :] in source
+
+
+def test_readme_error_example(tmp_path):
+    text = (ROOT / "README.md").read_text()
+    command, expected = re.search(r"\n\$ (relaysim .*)\n(error: .*)\n", text).groups()
+    done = run_cli(*shlex.split(command)[1:], cwd=ROOT)
+    assert done.returncode == 1 and done.stderr.strip() == expected
+
+
+@pytest.mark.skipif(sys.platform != "linux", reason="paths")
+def test_readme_opens_with_the_two_commands():
+    lines = (ROOT / "README.md").read_text().split("```bash\n", 1)[1].split("```")[0].strip().splitlines()
+    assert lines == ["pip install -e . && relaysim run", "pip install -e '.[test]' && pytest"]
+    assert os.access(ROOT / ".ci" / "run", os.X_OK)
