@@ -92,7 +92,7 @@ def csi_feedback(env: Environment, world: World, period_us: int, dt_us: int, end
     err_rngs = [stream(s.seed, STREAM_CSI_ERROR, i) for i in range(n)] if err_db > 0 else None
     loss_rngs = [stream(s.seed, STREAM_CSI_LOSS, i) for i in range(n)] if loss_p > 0 else None
     perfect = latency_us == 0 and err_rngs is None and loss_rngs is None
-    L, relay, node_rep, table, dz2, chan = (
+    L, relay, _node_rep, _table, dz2, chan = (
         world.links,
         world.relay,
         world.node_rep,
@@ -101,18 +101,19 @@ def csi_feedback(env: Environment, world: World, period_us: int, dt_us: int, end
         world.chan_params,
     )
     all_received = np.ones(n, dtype=np.bool_)
+    links_flat, node_rep_flat, table_flat = world.links_flat, world.node_rep_flat, world.table_flat
     sense_receive = bind(
         sense_and_receive,
         0,
         0.0,
         relay,
-        world.node_xy_block,
-        world.fade_block,
+        links_flat,
+        links_flat,
         dz2,
         chan,
-        L,
-        node_rep,
-        table,
+        links_flat,
+        node_rep_flat,
+        table_flat,
         all_received,
     )
 
@@ -129,13 +130,13 @@ def csi_feedback(env: Environment, world: World, period_us: int, dt_us: int, end
                 tick - world.block_start,
                 t_s,
                 relay,
-                world.node_xy_block,
-                world.fade_block,
+                world.node_block_flat,
+                world.fade_block_flat,
                 dz2,
                 chan,
-                L,
-                node_rep,
-                table,
+                links_flat,
+                node_rep_flat,
+                table_flat,
                 all_received,
             )
             world.true_tick = tick
@@ -181,11 +182,12 @@ def control(
     step_m = speed_mps * dt_s
     relay = world.relay
     relay_xy, heading = relay[X : Y + 1], relay[HX : HY + 1]
-    L, table, range_m = world.links, world.table, world.range_m
+    L, _table, range_m = world.links, world.table, world.range_m
     node_rep, csi_rep, csi_time, rates_rep = world.node_rep, L[CSI_REP], L[CSI_TIME], L[RATES_REP]
     decide = strategy.decide
     isfinite = math.isfinite
-    fly_ = bind(fly, relay, 0.0, 0.0, max_turn_rad, step_m, 0.0, L, table, range_m)
+    links_flat, table_flat = world.links_flat, world.table_flat
+    fly_ = bind(fly, relay, 0.0, 0.0, max_turn_rad, step_m, 0.0, links_flat, table_flat, range_m)
     new_observation = tuple.__new__  # NOTE: skips NamedTuple.__new__'s Python frame
     prev_psi = math.nan
     achieved_sum = planned_sum = 0.0
@@ -231,7 +233,7 @@ def control(
                     on_first_decision(tuple(decision.info))
                     first = False
                 world.info = decision.info
-            achieved_sum += fly_(relay, dx, dy, max_turn_rad, step_m, t_s, L, table, range_m)
+            achieved_sum += fly_(relay, dx, dy, max_turn_rad, step_m, t_s, links_flat, table_flat, range_m)
             planned_sum += psi
             prev_psi = psi
             yield At(env, dt_us, CONTROL)

@@ -105,10 +105,14 @@ def receive(
     return psi, missing
 
 
+# The kernels below are called from Python every control period. They take flat 1-D arrays
+# and reshape them inside (free in compiled code): numba's dispatcher unboxes a 1-D array
+# argument about three times faster than a 2-D one (docs/design.md).
+
+
 @kernel
 def sense(
     j: int,
-    t_s: float,
     relay: np.ndarray,
     node_block: np.ndarray,
     fade_block: np.ndarray,
@@ -116,8 +120,20 @@ def sense(
     chan: np.ndarray,
     links: np.ndarray,
 ) -> None:
-    """True CSI and distance of every link at row ``j`` of the current block (a control tick)."""
-    link_csi(relay[X], relay[Y], node_block[j], dz2, fade_block[j], chan, links[H_TRUE], links[D_TRUE])
+    """True CSI and distance of every link at row ``j`` of the current block (a control tick).
+    ``node_block``, ``fade_block`` and ``links`` are flat views of the block and state arrays."""
+    n = dz2.shape[0]
+    L = links.reshape((ROWS, n))
+    link_csi(
+        relay[X],
+        relay[Y],
+        node_block.reshape((-1, n, 2))[j],
+        dz2,
+        fade_block.reshape((-1, n))[j],
+        chan,
+        L[H_TRUE],
+        L[D_TRUE],
+    )
 
 
 @kernel
@@ -134,10 +150,21 @@ def sense_and_receive(
     table: np.ndarray,
     received: np.ndarray,
 ) -> tuple[float, int]:
-    """Perfect, instant CSI (the paper's assumption 2): measure at a tick and deliver at once."""
-    sense(j, t_s, relay, node_block, fade_block, dz2, chan, links)
+    """Perfect, instant CSI (the paper's assumption 2): measure at a tick and deliver at once.
+    Array arguments are flat views (see above)."""
+    n = dz2.shape[0]
+    sense(j, relay, node_block, fade_block, dz2, chan, links)
+    L = links.reshape((ROWS, n))
     return receive(
-        t_s, links[H_TRUE], links[D_TRUE], node_block[j], received, links, node_rep, table, chan[3]
+        t_s,
+        L[H_TRUE],
+        L[D_TRUE],
+        node_block.reshape((-1, n, 2))[j],
+        received,
+        L,
+        node_rep.reshape((n, 2)),
+        table.reshape((2, -1)),
+        chan[3],
     )
 
 
@@ -155,8 +182,9 @@ def fly(
 ) -> float:
     """End of a control period: account for it (see :func:`account`), then turn towards
     ``(dx, dy)`` within the limit (``dx = dy = 0``: keep the heading) and advance one period.
-    The position the period started from stays in ``relay[X0], relay[Y0]``."""
-    achieved = account(t_s, links, table, range_m)
+    The position the period started from stays in ``relay[X0], relay[Y0]``. ``links`` and
+    ``table`` are flat views."""
+    achieved = account(t_s, links.reshape((ROWS, -1)), table.reshape((2, -1)), range_m)
     if dx != 0.0 or dy != 0.0:
         relay[HX], relay[HY] = steer(relay[HX], relay[HY], dx, dy, max_turn_rad)
     relay[X0], relay[Y0] = relay[X], relay[Y]
@@ -207,6 +235,8 @@ class World:
         self.block_start = 0
         self.node_xy_block = np.zeros((0, n, 2))
         self.fade_block = np.zeros((0, n))
+        self.node_block_flat = self.node_xy_block.reshape(-1)
+        self.fade_block_flat = self.fade_block.reshape(-1)
         heading = math.radians(s.relay.start_heading_deg)
         x, y = map(float, s.relay.start_xy_m)
         self.relay = np.array([x, y, math.cos(heading), math.sin(heading), x, y])
@@ -215,6 +245,9 @@ class World:
         self.links[[CSI_REP, CSI_TIME, AGE], :] = np.nan
         self.links[MODE] = -1
         self.node_rep = np.zeros((n, 2))
+        self.links_flat = self.links.reshape(-1)  # views of the same memory, for the kernels
+        self.node_rep_flat = self.node_rep.reshape(-1)
+        self.table_flat = self.table.reshape(-1)
         self.true_tick = -1
         self.planned_psi = 0.0
         self.missing_reports = n
@@ -229,6 +262,8 @@ class World:
         t = (k0 + np.arange(periods)) * self.dt_us / 1e6  # as the engine computes times
         self.node_xy_block = np.ascontiguousarray(np.stack([p.positions(t) for p in self.paths], axis=1))
         self.fade_block = np.ascontiguousarray(np.stack([f.next_block(periods) for f in self.fading], axis=1))
+        self.node_block_flat = self.node_xy_block.reshape(-1)
+        self.fade_block_flat = self.fade_block.reshape(-1)
         self.block_start = k0
 
     def true_link_state(self, tick: int) -> None:
@@ -236,13 +271,12 @@ class World:
         if self.true_tick != tick:
             sense(
                 tick - self.block_start,
-                tick * self.dt_s,
                 self.relay,
-                self.node_xy_block,
-                self.fade_block,
+                self.node_block_flat,
+                self.fade_block_flat,
                 self.dz2,
                 self.chan_params,
-                self.links,
+                self.links_flat,
             )
             self.true_tick = tick
 
