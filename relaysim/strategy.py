@@ -85,6 +85,32 @@ class Decision(NamedTuple):
     info: Mapping[str, float] = _NO_INFO
 
 
+class InfoBuffer(Mapping[str, float]):
+    """Fixed-key diagnostics backed by a float array the strategy updates in place.
+
+    Building a fresh dict for ``Decision.info`` every period costs about a microsecond. A
+    strategy may instead return the same ``InfoBuffer`` every period and write this period's
+    values into ``values`` (from compiled code too) before returning: the engine reads it in the
+    record phase of the same period, before the next decision.
+    """
+
+    __slots__ = ("_index", "_keys", "values")
+
+    def __init__(self, keys) -> None:
+        self._keys = tuple(keys)
+        self._index = {k: i for i, k in enumerate(self._keys)}
+        self.values = np.full(len(self._keys), np.nan)
+
+    def __getitem__(self, key: str) -> float:
+        return float(self.values[self._index[key]])
+
+    def __iter__(self):
+        return iter(self._keys)
+
+    def __len__(self) -> int:
+        return len(self._keys)
+
+
 @runtime_checkable
 class Strategy(Protocol):
     """What a strategy plugin provides. The entry point names a class or factory that is called

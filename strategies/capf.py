@@ -16,13 +16,16 @@ from typing import ClassVar
 import numpy as np
 
 from relaysim._jit import kernel
-from relaysim.strategy import Decision, Observation, StrategyContext
+from relaysim.strategy import Decision, InfoBuffer, Observation, StrategyContext
 
 #: Codes recorded as ``info.rule``: which branch of Algorithm 1 decided.
 RULE_THROUGHPUT_FELL = 0  # psi_k < psi_k-1: follow f_sum (line 6)
 RULE_ANGLE_TURN = 1  # delta_k >= delta_min: follow f_sum (line 10)
 RULE_ANGLE_KEEP = 2  # delta_k < delta_min: keep f_k (line 12)
 RULE_NO_FORCE = 3  # the forces cancel exactly: keep f_k (not in the paper)
+
+#: Diagnostics recorded every period, in the order capf_decide writes them.
+INFO_KEYS = ("rule", "delta_rad")
 
 #: CSI below this is treated as this (a zero or negative report would make the force infinite).
 H_FLOOR = 1e-12
@@ -92,10 +95,15 @@ def capf_decide(
     prev_psi: float,
     delta_min: float,
     inclusive: bool,
-) -> tuple[float, float, float, int]:
-    """One CAPF decision: synthetic force (eq. 8) then the decision rule."""
+    info: np.ndarray,
+) -> tuple[float, float]:
+    """One CAPF decision: synthetic force (eq. 8) then the decision rule. Writes the rule code
+    and delta_k into ``info[0]`` and ``info[1]``; returns the direction."""
     fx, fy = synthetic_force(relay_xy[0], relay_xy[1], node_xy, csi, weights)
-    return capf_rule(heading[0], heading[1], fx, fy, psi, prev_psi, delta_min, inclusive)
+    dx, dy, delta, rule = capf_rule(heading[0], heading[1], fx, fy, psi, prev_psi, delta_min, inclusive)
+    info[0] = rule
+    info[1] = delta
+    return dx, dy
 
 
 def parse_angle_rule(angle_rule: str) -> bool:
@@ -123,13 +131,15 @@ class Capf:
         self._inclusive = parse_angle_rule(angle_rule)
         self._delta_min = 0.0
         self._weights = np.ones(1)
+        self._info = InfoBuffer(INFO_KEYS)
 
     def reset(self, ctx: StrategyContext) -> None:
         self._delta_min = resolve_delta_min(self.delta_min_deg, ctx)
         self._weights = np.array(ctx.weights, dtype=np.float64)
+        self._info = InfoBuffer(INFO_KEYS)
 
     def decide(self, obs: Observation) -> Decision:
-        dx, dy, delta, rule = capf_decide(
+        direction = capf_decide(
             obs.relay_xy,
             obs.heading,
             obs.node_xy,
@@ -139,5 +149,6 @@ class Capf:
             obs.prev_throughput_bps,
             self._delta_min,
             self._inclusive,
+            self._info.values,
         )
-        return Decision((dx, dy), {"rule": rule, "delta_rad": delta})
+        return Decision(direction, self._info)

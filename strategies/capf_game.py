@@ -15,8 +15,8 @@ from typing import ClassVar
 import numpy as np
 
 from relaysim._jit import kernel
-from relaysim.strategy import Decision, Observation, StrategyContext
-from strategies.capf import H_FLOOR, capf_decide, parse_angle_rule, resolve_delta_min
+from relaysim.strategy import Decision, InfoBuffer, Observation, StrategyContext
+from strategies.capf import H_FLOOR, INFO_KEYS, capf_decide, parse_angle_rule, resolve_delta_min
 
 
 @kernel
@@ -42,6 +42,30 @@ def game_weights(csi: np.ndarray, rates: np.ndarray, max_weight: float, out: np.
     return best
 
 
+@kernel
+def game_decide(
+    relay_xy: np.ndarray,
+    heading: np.ndarray,
+    node_xy: np.ndarray,
+    csi: np.ndarray,
+    rates: np.ndarray,
+    max_weight: float,
+    psi: float,
+    prev_psi: float,
+    delta_min: float,
+    inclusive: bool,
+    info: np.ndarray,
+) -> tuple[float, float]:
+    """Algorithm 2: eq. 14 weights into ``info[:n+1]``, then the CAPF decision with them
+    (``info[n:n+2]`` = rule, delta_k), and I in ``info[n+2]``. Returns the direction."""
+    n = csi.shape[0]
+    weights = info[:n]
+    info[n + 2] = game_weights(csi, rates, max_weight, weights)
+    return capf_decide(
+        relay_xy, heading, node_xy, csi, weights, psi, prev_psi, delta_min, inclusive, info[n : n + 2]
+    )
+
+
 class CapfGame:
     """CAPF with eq. 14 weights recomputed every period (Algorithm 2)."""
 
@@ -58,30 +82,25 @@ class CapfGame:
         self.max_weight = float(max_weight)
         self._inclusive = parse_angle_rule(angle_rule)
         self._delta_min = 0.0
-        self._weights = np.ones(1)
-        self._keys: tuple[str, ...] = ()
+        self._info = InfoBuffer(())
 
     def reset(self, ctx: StrategyContext) -> None:
         self._delta_min = resolve_delta_min(self.delta_min_deg, ctx)
-        self._weights = np.ones(len(ctx.node_ids))
-        self._keys = tuple(f"w_{i}" for i in range(len(ctx.node_ids)))
+        weights = tuple(f"w_{i}" for i in range(len(ctx.node_ids)))
+        self._info = InfoBuffer((*weights, *INFO_KEYS, "best_link"))
 
     def decide(self, obs: Observation) -> Decision:
-        w = self._weights
-        best = game_weights(obs.csi, obs.rates_bps, self.max_weight, w)
-        dx, dy, delta, rule = capf_decide(
+        direction = game_decide(
             obs.relay_xy,
             obs.heading,
             obs.node_xy,
             obs.csi,
-            w,
+            obs.rates_bps,
+            self.max_weight,
             obs.throughput_bps,
             obs.prev_throughput_bps,
             self._delta_min,
             self._inclusive,
+            self._info.values,
         )
-        info = dict(zip(self._keys, w.tolist(), strict=True))
-        info["rule"] = rule
-        info["delta_rad"] = delta
-        info["best_link"] = best
-        return Decision((dx, dy), info)
+        return Decision(direction, self._info)

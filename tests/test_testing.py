@@ -61,3 +61,14 @@ def test_contract_breaches_are_reported(cls, problem):
 def test_bad_parameters_are_reported():
     with pytest.raises(AssertionError, match="cannot be built"):
         check_strategy(Good, {"nope": 1})
+
+
+def test_info_buffer_is_a_fixed_key_mapping_over_its_array():
+    from relaysim.strategy import InfoBuffer
+
+    info = InfoBuffer(("a", "b"))
+    info.values[:] = (1.5, 2.5)
+    assert dict(info) == {"a": 1.5, "b": 2.5} and len(info) == 2
+    assert info.get("c", -1.0) == -1.0
+    info.values[0] = 9.0
+    assert info["a"] == 9.0

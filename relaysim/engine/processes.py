@@ -92,14 +92,7 @@ def csi_feedback(env: Environment, world: World, period_us: int, dt_us: int, end
     err_rngs = [stream(s.seed, STREAM_CSI_ERROR, i) for i in range(n)] if err_db > 0 else None
     loss_rngs = [stream(s.seed, STREAM_CSI_LOSS, i) for i in range(n)] if loss_p > 0 else None
     perfect = latency_us == 0 and err_rngs is None and loss_rngs is None
-    L, relay, _node_rep, _table, dz2, chan = (
-        world.links,
-        world.relay,
-        world.node_rep,
-        world.table,
-        world.dz2,
-        world.chan_params,
-    )
+    L, relay, dz2, chan = world.links, world.relay, world.dz2, world.chan_params
     all_received = np.ones(n, dtype=np.bool_)
     links_flat, node_rep_flat, table_flat = world.links_flat, world.node_rep_flat, world.table_flat
     sense_receive = bind(
@@ -182,7 +175,7 @@ def control(
     step_m = speed_mps * dt_s
     relay = world.relay
     relay_xy, heading = relay[X : Y + 1], relay[HX : HY + 1]
-    L, _table, range_m = world.links, world.table, world.range_m
+    L, range_m = world.links, world.range_m
     node_rep, csi_rep, csi_time, rates_rep = world.node_rep, L[CSI_REP], L[CSI_TIME], L[RATES_REP]
     decide = strategy.decide
     isfinite = math.isfinite
