@@ -171,7 +171,7 @@ class Duration(_Model):
 class Record(_Model):
     every_periods: Annotated[int, Field(ge=1)] = 100
     links: bool = True
-    chunk_rows: Annotated[int, Field(ge=16)] = 65_536
+    chunk_rows: Annotated[int, Field(ge=16)] = 16_384
 
 
 class Scenario(_Model):

@@ -73,6 +73,11 @@ def test_estimation_error_costs_throughput(tiny_dict, tmp_path):
 def test_same_seed_same_data_different_seed_different_fading(tiny, tmp_path):
     _, a = run(tiny, tmp_path, name="a")
     _, b = run(tiny, tmp_path, name="b")
+    for table in ("trace", "links"):
+        files_a = sorted((tmp_path / "a" / table).rglob("*.parquet"))
+        files_b = sorted((tmp_path / "b" / table).rglob("*.parquet"))
+        assert len(files_a) == len(files_b) > 1
+        assert [f.read_bytes() for f in files_a] == [f.read_bytes() for f in files_b]
     pd.testing.assert_frame_equal(a.trace, b.trace)
     pd.testing.assert_frame_equal(a.links, b.links)
     other = simulate(tiny, seed=4, out_dir=tmp_path / "c")
