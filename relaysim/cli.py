@@ -188,7 +188,7 @@ def strategies():
     default=None,
     metavar="PERIODS",
     help="Also measure peak RSS of a fresh process running this "
-    "many periods, and a tenth of it (flat memory check).",
+    "many periods, and a third of it (flat memory check).",
 )
 def bench(scenario, names, periods, repeat, every, memory_periods):
     """Time the control loop: microseconds per control period for each strategy.
@@ -222,11 +222,12 @@ def bench(scenario, names, periods, repeat, every, memory_periods):
     out.print(t)
     if memory_periods:
         strategy = "capf" if "capf" in chosen else chosen[0]
-        small = peak_rss_mb(scenario, strategy, max(1000, memory_periods // 10))
+        third = max(1000, memory_periods // 3)
+        small = peak_rss_mb(scenario, strategy, third)
         big = peak_rss_mb(scenario, strategy, memory_periods)
         out.print(
-            f"peak RSS, {strategy}: {small:.0f} MB at {max(1000, memory_periods // 10):,} "
-            f"periods, {big:.0f} MB at {memory_periods:,} periods"
+            f"peak RSS, {strategy}: {small:.0f} MB at {third:,} periods, "
+            f"{big:.0f} MB at {memory_periods:,} periods"
         )
 
 

@@ -114,14 +114,12 @@ def csi_feedback(env: Environment, world: World, period_us: int, dt_us: int, end
         world.deliver(*event.value)
 
     yield At(env, 0, CSI)
-    while env.now < end_us:
-        tick, rem = divmod(env.now, dt_us)
-        t_s = env.now / US
-        if perfect and rem == 0:
-            # The paper's case, kept lean: measure at the tick and deliver at once.
+    if perfect and period_us % dt_us == 0:
+        # The paper's case, kept lean: measure at each tick and deliver at once.
+        for tick in range(0, end_us // dt_us, period_us // dt_us):
             world.planned_psi, world.missing_reports = sense_receive(
                 tick - world.block_start,
-                t_s,
+                tick * dt_us / US,
                 relay,
                 world.node_block_flat,
                 world.fade_block_flat,
@@ -133,26 +131,30 @@ def csi_feedback(env: Environment, world: World, period_us: int, dt_us: int, end
                 all_received,
             )
             world.true_tick = tick
+            yield At(env, period_us, CSI)
+        return
+    while env.now < end_us:
+        tick, rem = divmod(env.now, dt_us)
+        t_s = env.now / US
+        if rem == 0:
+            world.true_link_state(tick)
+            h, d = L[H_TRUE], L[D_TRUE]
+            xy = world.node_xy_block[tick - world.block_start]
         else:
-            if rem == 0:
-                world.true_link_state(tick)
-                h, d = L[H_TRUE], L[D_TRUE]
-                xy = world.node_xy_block[tick - world.block_start]
-            else:
-                h, d, xy = world.sense_between(t_s, tick)
-            csi = h
-            if err_rngs is not None:
-                noise = np.array([r.standard_normal() for r in err_rngs])
-                csi = h * 10.0 ** (err_db * noise / 10.0)
-            received = all_received
-            if loss_rngs is not None:
-                received = np.array([r.random() >= loss_p for r in loss_rngs])
-            if latency_us == 0:
-                world.deliver(t_s, csi, d, xy, received)
-            else:
-                ev = At(env, latency_us, DELIVERY)
-                ev._value = (t_s, csi.copy(), d.copy(), xy.copy(), received)
-                ev.callbacks.append(arrive)
+            h, d, xy = world.sense_between(t_s, tick)
+        csi = h
+        if err_rngs is not None:
+            noise = np.array([r.standard_normal() for r in err_rngs])
+            csi = h * 10.0 ** (err_db * noise / 10.0)
+        received = all_received
+        if loss_rngs is not None:
+            received = np.array([r.random() >= loss_p for r in loss_rngs])
+        if latency_us == 0:
+            world.deliver(t_s, csi, d, xy, received)
+        else:
+            ev = At(env, latency_us, DELIVERY)
+            ev._value = (t_s, csi.copy(), d.copy(), xy.copy(), received)
+            ev.callbacks.append(arrive)
         yield At(env, period_us, CSI)
 
 
@@ -213,7 +215,11 @@ def control(
                             ),
                         )
                     )
-                    dx, dy = _direction(decision)
+                    h = decision.heading if type(decision) is Decision else None
+                    if type(h) is tuple and len(h) == 2:
+                        dx, dy = float(h[0]), float(h[1])
+                    else:
+                        dx, dy = _direction(decision)
                 except Exception as exc:  # noqa: BLE001 - any plugin failure stops the run
                     raise StrategyRuntimeError(strategy_name, k, f"{type(exc).__name__}: {exc}") from exc
                 if not (isfinite(dx) and isfinite(dy)) or (dx == 0.0 and dy == 0.0):
