@@ -1,6 +1,7 @@
 """The command line, as a user meets it: help everywhere, runs, and one-line errors."""
 
 import json
+import os
 
 import pandas as pd
 import pytest
@@ -119,7 +120,7 @@ def test_a_failing_plugin_is_one_line(tmp_path, tiny_file):
         "    def decide(self, obs):\n        if obs.tick == 50: raise RuntimeError('kaput')\n"
         "        return Decision((1.0, 0.0))\n"
     )
-    env = {**__import__("os").environ, "PYTHONPATH": str(tmp_path)}
+    env = {**os.environ, "PYTHONPATH": str(tmp_path)}
     result = run_cli(
         "run", str(tiny_file), "--strategy", "boom:Boom", "--out", str(tmp_path / "o"), cwd=tmp_path, env=env
     )

@@ -1,6 +1,7 @@
 """Strategy discovery: real and fake entry points, helpful errors, a real third-party package."""
 
 import importlib.metadata as md
+import os
 import shutil
 import subprocess
 import sys
@@ -122,13 +123,14 @@ def test_third_party_package_through_a_real_entry_point(tmp_path, monkeypatch, t
 def test_pip_installed_plugin_is_listed_and_runs(tmp_path, tiny_file):
     """The whole plugin-author path: pip install the example package, then use the CLI."""
     site = tmp_path / "site"
+    source = shutil.copytree(EXAMPLE, tmp_path / "src", ignore=shutil.ignore_patterns("build", "*.egg-info"))
     subprocess.run(
-        [sys.executable, "-m", "pip", "install", "--quiet", "--no-deps", "--target", str(site), str(EXAMPLE)],
+        [sys.executable, "-m", "pip", "install", "--quiet", "--no-deps", "--target", str(site), str(source)],
         check=True,
         capture_output=True,
         timeout=300,
     )
-    env = {**__import__("os").environ, "PYTHONPATH": str(site)}
+    env = {**os.environ, "PYTHONPATH": str(site)}
     listed = run_cli("strategies", env=env)
     assert listed.returncode == 0 and "weakest-link" in listed.stdout and "0.2.0" in listed.stdout
     ran = run_cli(
