@@ -31,7 +31,9 @@ def _source_hash() -> str:
 
 if not os.environ.get("NUMBA_CACHE_DIR"):
     _base = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache"))
-    numba.config.CACHE_DIR = str(_base / "relaysim" / f"numba-{_source_hash()}")
+    numba.config.CACHE_DIR = str(  # type: ignore[attr-defined]
+        _base / "relaysim" / f"numba-{_source_hash()}"
+    )
 
 #: Decorator for per-period model functions: nopython, cached on disk, no fastmath (results must
 #: not depend on how the compiler reorders arithmetic).

@@ -170,6 +170,7 @@ class Recorder:
             self.links = _Columns(self.out / "links" / self.part, links, cap, self.metadata)
 
     def _add_info_columns(self, info_keys: tuple[str, ...]) -> None:
+        assert self.trace is not None
         new = [k for k in info_keys if k not in self.info_keys]
         if not new:
             return
@@ -199,6 +200,7 @@ class Recorder:
     ) -> None:
         """Append the record of one control period (and its links)."""
         t = self.trace
+        assert t is not None, "start_columns() comes first"
         c, i = t.cols, t.n
         c["tick"][i] = tick
         c["time_s"][i] = time_s

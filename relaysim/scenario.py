@@ -327,14 +327,14 @@ def _merge(base: Any, over: Any) -> Any:
             out[key] = _merge(base[key], value) if key in base else value
         return out
     if _is_id_list(base) and _is_id_list(over):
-        out = list(base)
-        index = {item["id"]: i for i, item in enumerate(out)}
+        items = list(base)
+        index = {item["id"]: i for i, item in enumerate(items)}
         for item in over:
             if item["id"] in index:
-                out[index[item["id"]]] = _merge(out[index[item["id"]]], item)
+                items[index[item["id"]]] = _merge(items[index[item["id"]]], item)
             else:
-                out.append(item)
-        return out
+                items.append(item)
+        return items
     return over
 
 

@@ -90,19 +90,19 @@ class InfoBuffer(Mapping[str, float]):
 
     Building a fresh dict for ``Decision.info`` every period costs about a microsecond. A
     strategy may instead return the same ``InfoBuffer`` every period and write this period's
-    values into ``values`` (from compiled code too) before returning: the engine reads it in the
+    values into ``array`` (from compiled code too) before returning: the engine reads it in the
     record phase of the same period, before the next decision.
     """
 
-    __slots__ = ("_index", "_keys", "values")
+    __slots__ = ("_index", "_keys", "array")
 
     def __init__(self, keys) -> None:
         self._keys = tuple(keys)
         self._index = {k: i for i, k in enumerate(self._keys)}
-        self.values = np.full(len(self._keys), np.nan)
+        self.array = np.full(len(self._keys), np.nan)
 
     def __getitem__(self, key: str) -> float:
-        return float(self.values[self._index[key]])
+        return float(self.array[self._index[key]])
 
     def __iter__(self):
         return iter(self._keys)

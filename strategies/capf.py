@@ -149,6 +149,6 @@ class Capf:
             obs.prev_throughput_bps,
             self._delta_min,
             self._inclusive,
-            self._info.values,
+            self._info.array,
         )
         return Decision(direction, self._info)

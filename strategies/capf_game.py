@@ -101,6 +101,6 @@ class CapfGame:
             obs.prev_throughput_bps,
             self._delta_min,
             self._inclusive,
-            self._info.values,
+            self._info.array,
         )
         return Decision(direction, self._info)

@@ -67,8 +67,9 @@ def test_info_buffer_is_a_fixed_key_mapping_over_its_array():
     from relaysim.strategy import InfoBuffer
 
     info = InfoBuffer(("a", "b"))
-    info.values[:] = (1.5, 2.5)
+    info.array[:] = (1.5, 2.5)
     assert dict(info) == {"a": 1.5, "b": 2.5} and len(info) == 2
+    assert list(info.values()) == [1.5, 2.5]
     assert info.get("c", -1.0) == -1.0
-    info.values[0] = 9.0
+    info.array[0] = 9.0
     assert info["a"] == 9.0

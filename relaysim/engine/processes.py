@@ -67,7 +67,7 @@ class At(Event):
         self.callbacks = []
         self._value = None
         self._ok = True
-        env.schedule(self, phase, delay)
+        env.schedule(self, phase, delay)  # type: ignore[arg-type]  # any int orders the heap
 
 
 def motion(env: Environment, world: World, periods: int, dt_us: int, progress: Callable[[int], None] | None):
@@ -134,14 +134,14 @@ def csi_feedback(env: Environment, world: World, period_us: int, dt_us: int, end
             yield At(env, period_us, CSI)
         return
     while env.now < end_us:
-        tick, rem = divmod(env.now, dt_us)
-        t_s = env.now / US
+        tick, rem = divmod(int(env.now), dt_us)
+        now_s = env.now / US
         if rem == 0:
             world.true_link_state(tick)
             h, d = L[H_TRUE], L[D_TRUE]
             xy = world.node_xy_block[tick - world.block_start]
         else:
-            h, d, xy = world.sense_between(t_s, tick)
+            h, d, xy = world.sense_between(now_s, tick)
         csi = h
         if err_rngs is not None:
             noise = np.array([r.standard_normal() for r in err_rngs])
@@ -150,10 +150,10 @@ def csi_feedback(env: Environment, world: World, period_us: int, dt_us: int, end
         if loss_rngs is not None:
             received = np.array([r.random() >= loss_p for r in loss_rngs])
         if latency_us == 0:
-            world.deliver(t_s, csi, d, xy, received)
+            world.deliver(now_s, csi, d, xy, received)
         else:
             ev = At(env, latency_us, DELIVERY)
-            ev._value = (t_s, csi.copy(), d.copy(), xy.copy(), received)
+            ev._value = (now_s, csi.copy(), d.copy(), xy.copy(), received)
             ev.callbacks.append(arrive)
         yield At(env, period_us, CSI)
 

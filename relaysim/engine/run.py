@@ -38,7 +38,7 @@ class RunResult:
 
 def with_run_settings(scenario: Scenario, strategy: str | None, seed: int | None) -> Scenario:
     """The scenario with the strategy and seed a run actually uses."""
-    update = {}
+    update: dict[str, object] = {}
     if strategy is not None:
         update["strategy"] = strategy
     if seed is not None:

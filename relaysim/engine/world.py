@@ -31,7 +31,7 @@ def stream(seed: int, component: int, link: int = 0) -> np.random.Generator:
 
 def build_paths(scenario: Scenario) -> list:
     """Path objects for every node, index 0 the (stationary) ground station."""
-    paths: list = [mobility.Stationary(tuple(scenario.ground_station.xy_m))]
+    paths: list = [mobility.Stationary(scenario.ground_station.xy_m)]
     for uav in scenario.mission_uavs:
         p = uav.path
         if p.kind == "circle":
@@ -39,7 +39,7 @@ def build_paths(scenario: Scenario) -> list:
         elif p.kind == "rectangle":
             paths.append(mobility.rectangle(p.center_xy_m, p.size_m, p.speed_mps, p.clockwise, p.start_phase))
         else:
-            paths.append(mobility.Polyline(tuple(map(tuple, p.vertices_m)), p.speed_mps, p.start_phase))
+            paths.append(mobility.Polyline(tuple(p.vertices_m), p.speed_mps, p.start_phase))
     return paths
 
 
