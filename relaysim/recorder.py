@@ -30,6 +30,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from relaysim.engine.kernels import LINK_COLUMNS, TRACE_BASE
 from relaysim.errors import ResultsError
 
 SCHEMA_VERSION = 1
@@ -67,6 +68,22 @@ class _Columns:
         self.n = 0
         self.parts = 0
         self.metadata = metadata
+
+    def append(self, columns: dict[str, np.ndarray]) -> None:
+        """Append equal-length column slices, flushing whole parts as the buffer fills."""
+        total = len(next(iter(columns.values())))
+        done = 0
+        while done < total:
+            take = min(total - done, self.capacity - self.n)
+            for key, values in columns.items():
+                self.cols[key][self.n : self.n + take] = values[done : done + take]
+            self.n += take
+            done += take
+            if self.n == self.capacity:
+                self.flush()
+
+    def add_column(self, name: str, fill: float) -> None:
+        self.cols[name] = np.full(self.capacity, fill)
 
     def flush(self) -> None:
         if self.n == 0:
@@ -143,29 +160,13 @@ class Recorder:
             self._add_info_columns(info_keys)
             return
         self.info_keys = info_keys
-        trace = {
-            "tick": np.int64,
-            "time_s": np.float64,
-            "relay_x_m": np.float64,
-            "relay_y_m": np.float64,
-            "heading_deg": np.float64,
-            "throughput_bps": np.float64,
-            "planned_throughput_bps": np.float64,
-            "sum_csi": np.float64,
-        }
+        trace: dict[str, Any] = {name: np.float64 for name in TRACE_BASE}
+        trace["tick"] = np.int64
         trace.update({f"info_{k}": np.float64 for k in info_keys})
         self.trace = _Columns(self.out / "trace" / self.part, trace, self.chunk_rows, self.metadata)
         if self.links_enabled:
-            links = {
-                "tick": np.int64,
-                "time_s": np.float64,
-                "link": np.int16,
-                "csi": np.float64,
-                "csi_reported": np.float64,
-                "rate_bps": np.float64,
-                "distance_m": np.float64,
-                "csi_age_s": np.float64,
-            }
+            links: dict[str, Any] = {"tick": np.int64, "time_s": np.float64, "link": np.int16}
+            links.update({name: np.float64 for name in LINK_COLUMNS})
             cap = self.chunk_rows * len(self.node_ids)
             self.links = _Columns(self.out / "links" / self.part, links, cap, self.metadata)
 
@@ -179,58 +180,30 @@ class Recorder:
             # schema, so the columns are left out rather than written inconsistently.
             return
         for k in new:
-            self.trace.cols[f"info_{k}"] = np.full(self.trace.capacity, np.nan)
+            self.trace.add_column(f"info_{k}", np.nan)
         self.info_keys = (*self.info_keys, *new)
 
-    def row(
-        self,
-        tick: int,
-        time_s: float,
-        x: float,
-        y: float,
-        heading_deg: float,
-        achieved: float,
-        planned: float,
-        h_true: np.ndarray,
-        info,
-        csi_rep: np.ndarray,
-        rate: np.ndarray,
-        dist: np.ndarray,
-        age: np.ndarray,
-    ) -> None:
-        """Append the record of one control period (and its links)."""
-        t = self.trace
-        assert t is not None, "start_columns() comes first"
-        c, i = t.cols, t.n
-        c["tick"][i] = tick
-        c["time_s"][i] = time_s
-        c["relay_x_m"][i] = x
-        c["relay_y_m"][i] = y
-        c["heading_deg"][i] = heading_deg
-        c["throughput_bps"][i] = achieved
-        c["planned_throughput_bps"][i] = planned
-        c["sum_csi"][i] = h_true.sum()
+    def append(self, trace_rows: np.ndarray, link_rows: np.ndarray, info_keys: tuple[str, ...]) -> None:
+        """Append recorded periods: ``trace_rows`` (m x (TRACE_BASE + info_keys)) and
+        ``link_rows`` (m x links x LINK_COLUMNS), as written by ``record_row``."""
+        if self.trace is None:
+            self.start_columns(info_keys)
+        assert self.trace is not None
+        m = len(trace_rows)
+        columns = {name: trace_rows[:, c] for c, name in enumerate(TRACE_BASE)}
+        columns["tick"] = trace_rows[:, 0].astype(np.int64)
+        nan = np.full(m, np.nan)
         for k in self.info_keys:
-            c["info_" + k][i] = info.get(k, np.nan)
-        t.n = i + 1
-        if t.n == t.capacity:
-            t.flush()
-        lk = self.links
-        if lk is not None:
-            m = len(h_true)
-            c, a = lk.cols, lk.n
-            sl = slice(a, a + m)
-            c["tick"][sl] = tick
-            c["time_s"][sl] = time_s
-            c["link"][sl] = np.arange(m)
-            c["csi"][sl] = h_true
-            c["csi_reported"][sl] = csi_rep
-            c["rate_bps"][sl] = rate
-            c["distance_m"][sl] = dist
-            c["csi_age_s"][sl] = age
-            lk.n = a + m
-            if lk.n + m > lk.capacity:
-                lk.flush()
+            c = len(TRACE_BASE) + info_keys.index(k) if k in info_keys else None
+            columns[f"info_{k}"] = trace_rows[:, c] if c is not None else nan
+        self.trace.append(columns)
+        if self.links is not None:
+            n = len(self.node_ids)
+            links = {name: link_rows[:, :, c].reshape(-1) for c, name in enumerate(LINK_COLUMNS)}
+            links["tick"] = np.repeat(columns["tick"], n)
+            links["time_s"] = np.repeat(trace_rows[:, 1], n)
+            links["link"] = np.tile(np.arange(n, dtype=np.int16), m)
+            self.links.append(links)
 
     def _flush(self) -> None:
         for cols in (self.trace, self.links):

@@ -25,28 +25,23 @@ from simpy import Environment
 from simpy.events import Event
 
 from relaysim._jit import bind
-from relaysim.engine.world import (
-    AGE,
-    BLOCK_PERIODS,
+from relaysim.engine.kernels import (
     CSI_REP,
     CSI_TIME,
     D_TRUE,
     H_TRUE,
     HX,
     HY,
-    RATE_TRUE,
+    LINK_COLUMNS,
     RATES_REP,
-    STREAM_CSI_ERROR,
-    STREAM_CSI_LOSS,
-    X0,
-    Y0,
-    World,
+    TRACE_BASE,
     X,
     Y,
     fly,
+    record_row,
     sense_and_receive,
-    stream,
 )
+from relaysim.engine.world import BLOCK_PERIODS, World
 from relaysim.errors import StrategyRuntimeError
 from relaysim.strategy import Decision, Observation
 
@@ -87,11 +82,7 @@ def csi_feedback(env: Environment, world: World, period_us: int, dt_us: int, end
     s = world.scenario
     n = world.n_links
     latency_us = us(s.csi.latency_s)
-    err_db = s.csi.error_db
-    loss_p = s.csi.loss_probability
-    err_rngs = [stream(s.seed, STREAM_CSI_ERROR, i) for i in range(n)] if err_db > 0 else None
-    loss_rngs = [stream(s.seed, STREAM_CSI_LOSS, i) for i in range(n)] if loss_p > 0 else None
-    perfect = latency_us == 0 and err_rngs is None and loss_rngs is None
+    perfect = latency_us == 0 and world.err_rngs is None and world.loss_rngs is None
     L, relay, dz2, chan = world.links, world.relay, world.dz2, world.chan_params
     all_received = np.ones(n, dtype=np.bool_)
     links_flat, node_rep_flat, table_flat = world.links_flat, world.node_rep_flat, world.table_flat
@@ -142,13 +133,9 @@ def csi_feedback(env: Environment, world: World, period_us: int, dt_us: int, end
             xy = world.node_xy_block[tick - world.block_start]
         else:
             h, d, xy = world.sense_between(now_s, tick)
-        csi = h
-        if err_rngs is not None:
-            noise = np.array([r.standard_normal() for r in err_rngs])
-            csi = h * 10.0 ** (err_db * noise / 10.0)
-        received = all_received
-        if loss_rngs is not None:
-            received = np.array([r.random() >= loss_p for r in loss_rngs])
+        r = int(env.now) // period_us - world.csi_first
+        csi = h * world.csi_gain_block[r]
+        received = world.csi_recv_block[r]
         if latency_us == 0:
             world.deliver(now_s, csi, d, xy, received)
         else:
@@ -245,27 +232,20 @@ def control(
 
 def record(env: Environment, world: World, recorder, every: int, dt_us: int, end_us: int):
     """Every ``every`` control periods, append the period just decided to the recorder."""
-    L, relay = world.links, world.relay
+    n = world.n_links
+    link_rows = np.empty((1, n, len(LINK_COLUMNS)))
     yield At(env, 0, RECORD)
     while env.now < end_us:
-        k = env.now // dt_us
-        if recorder.trace is None:
-            recorder.start_columns(())
-        recorder.row(
-            k,
-            k * dt_us / US,
-            relay[X0],
-            relay[Y0],
-            math.degrees(math.atan2(relay[HY], relay[HX])),
-            L[RATE_TRUE].sum(),
-            world.planned_psi,
-            L[H_TRUE],
-            world.info,
-            L[CSI_REP],
-            L[RATE_TRUE],
-            L[D_TRUE],
-            L[AGE],
+        k = int(env.now) // dt_us
+        keys = recorder.info_keys
+        trace_row = np.empty((1, len(TRACE_BASE) + len(keys)))
+        record_row(
+            k, k * dt_us / US, world.relay, world.links_flat, world.planned_psi, trace_row[0], link_rows[0]
         )
+        info = world.info
+        for c, key in enumerate(keys):
+            trace_row[0, len(TRACE_BASE) + c] = info.get(key, math.nan)
+        recorder.append(trace_row, link_rows, keys)
         yield At(env, every * dt_us, RECORD)
 
 

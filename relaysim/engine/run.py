@@ -13,7 +13,8 @@ import simpy
 
 from relaysim import __version__, registry
 from relaysim.engine import processes as P
-from relaysim.engine.world import RATE_SUM, STREAM_STRATEGY, World, stream
+from relaysim.engine.kernels import RATE_SUM
+from relaysim.engine.world import STREAM_STRATEGY, World, stream
 from relaysim.errors import StrategyRuntimeError
 from relaysim.recorder import Recorder
 from relaysim.scenario import Scenario

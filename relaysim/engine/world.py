@@ -12,10 +12,8 @@ import math
 import numpy as np
 
 from relaysim import mobility
-from relaysim._jit import kernel
 from relaysim.channel import ChannelModel, FadingStream, link_csi
-from relaysim.kinematics import steer
-from relaysim.rates import mode_of
+from relaysim.engine.kernels import AGE, CSI_REP, CSI_TIME, MODE, ROWS, X0, Y0, X, Y, receive, sense
 from relaysim.scenario import Scenario
 
 #: SeedSequence spawn keys: one independent stream per component and link (never reordered).
@@ -56,161 +54,6 @@ def build_channel(scenario: Scenario) -> ChannelModel:
     )
 
 
-#: Rows of the per-link state array ``World.links`` (shape ``(ROWS, n+1)``). One packed array
-#: keeps numba dispatch cheap: a kernel takes it as one argument instead of ten.
-H_TRUE, D_TRUE, RATE_TRUE, RATE_SUM, CSI_REP, CSI_TIME, AGE, RATES_REP, MODE, D_REP = range(10)
-ROWS = 10
-#: Slots of the relay state array ``World.relay``: position, unit heading, and the position the
-#: latest period started from.
-X, Y, HX, HY, X0, Y0 = range(6)
-
-
-@kernel
-def receive(
-    t_meas: float,
-    csi: np.ndarray,
-    dist: np.ndarray,
-    xy: np.ndarray,
-    received: np.ndarray,
-    links: np.ndarray,
-    node_rep: np.ndarray,
-    table: np.ndarray,
-    range_m: float,
-) -> tuple[float, int]:
-    """A CSI report reaches the relay: keep each node's report that got through, then choose
-    modes and rates from the reported CSI (mode -1, rate 0 beyond range). Returns (psi, number
-    of nodes that have never reported)."""
-    n = csi.shape[0]
-    psi = 0.0
-    missing = 0
-    thresholds = table[0, 1:]
-    for i in range(n):
-        if received[i]:
-            links[CSI_REP, i] = csi[i]
-            links[CSI_TIME, i] = t_meas
-            links[D_REP, i] = dist[i]
-            node_rep[i, 0] = xy[i, 0]
-            node_rep[i, 1] = xy[i, 1]
-        if math.isnan(links[CSI_TIME, i]):
-            missing += 1
-            m = -1
-        elif links[D_REP, i] <= range_m:
-            m = mode_of(links[CSI_REP, i], thresholds)
-        else:
-            m = -1
-        links[MODE, i] = m
-        rate = table[1, m] if m >= 0 else 0.0
-        links[RATES_REP, i] = rate
-        psi += rate
-    return psi, missing
-
-
-# The kernels below are called from Python every control period. They take flat 1-D arrays
-# and reshape them inside (free in compiled code): numba's dispatcher unboxes a 1-D array
-# argument about three times faster than a 2-D one (docs/design.md).
-
-
-@kernel
-def sense(
-    j: int,
-    relay: np.ndarray,
-    node_block: np.ndarray,
-    fade_block: np.ndarray,
-    dz2: np.ndarray,
-    chan: np.ndarray,
-    links: np.ndarray,
-) -> None:
-    """True CSI and distance of every link at row ``j`` of the current block (a control tick).
-    ``node_block``, ``fade_block`` and ``links`` are flat views of the block and state arrays."""
-    n = dz2.shape[0]
-    L = links.reshape((ROWS, n))
-    link_csi(
-        relay[X],
-        relay[Y],
-        node_block.reshape((-1, n, 2))[j],
-        dz2,
-        fade_block.reshape((-1, n))[j],
-        chan,
-        L[H_TRUE],
-        L[D_TRUE],
-    )
-
-
-@kernel
-def sense_and_receive(
-    j: int,
-    t_s: float,
-    relay: np.ndarray,
-    node_block: np.ndarray,
-    fade_block: np.ndarray,
-    dz2: np.ndarray,
-    chan: np.ndarray,
-    links: np.ndarray,
-    node_rep: np.ndarray,
-    table: np.ndarray,
-    received: np.ndarray,
-) -> tuple[float, int]:
-    """Perfect, instant CSI (the paper's assumption 2): measure at a tick and deliver at once.
-    Array arguments are flat views (see above)."""
-    n = dz2.shape[0]
-    sense(j, relay, node_block, fade_block, dz2, chan, links)
-    L = links.reshape((ROWS, n))
-    return receive(
-        t_s,
-        L[H_TRUE],
-        L[D_TRUE],
-        node_block.reshape((-1, n, 2))[j],
-        received,
-        L,
-        node_rep.reshape((n, 2)),
-        table.reshape((2, -1)),
-        chan[3],
-    )
-
-
-@kernel
-def fly(
-    relay: np.ndarray,
-    dx: float,
-    dy: float,
-    max_turn_rad: float,
-    step_m: float,
-    t_s: float,
-    links: np.ndarray,
-    table: np.ndarray,
-    range_m: float,
-) -> float:
-    """End of a control period: account for it (see :func:`account`), then turn towards
-    ``(dx, dy)`` within the limit (``dx = dy = 0``: keep the heading) and advance one period.
-    The position the period started from stays in ``relay[X0], relay[Y0]``. ``links`` and
-    ``table`` are flat views."""
-    achieved = account(t_s, links.reshape((ROWS, -1)), table.reshape((2, -1)), range_m)
-    if dx != 0.0 or dy != 0.0:
-        relay[HX], relay[HY] = steer(relay[HX], relay[HY], dx, dy, max_turn_rad)
-    relay[X0], relay[Y0] = relay[X], relay[Y]
-    relay[X] += step_m * relay[HX]
-    relay[Y] += step_m * relay[HY]
-    return achieved
-
-
-@kernel
-def account(t_s: float, links: np.ndarray, table: np.ndarray, range_m: float) -> float:
-    """One period's bookkeeping: the rates actually carried (the planned mode works if the true
-    SNR reaches its lower bound and the link is within range), added to the per-link sums, and
-    the age of every report at ``t_s``. Returns the achieved throughput."""
-    psi = 0.0
-    for i in range(links.shape[1]):
-        m = int(links[MODE, i])
-        r = 0.0
-        if m >= 0 and links[D_TRUE, i] <= range_m and links[H_TRUE, i] >= table[0, m]:
-            r = table[1, m]
-        links[RATE_TRUE, i] = r
-        links[RATE_SUM, i] += r
-        links[AGE, i] = t_s - links[CSI_TIME, i]
-        psi += r
-    return psi
-
-
 class World:
     """Mutable state of one run shared by the engine's processes."""
 
@@ -231,6 +74,14 @@ class World:
         rho = 0.0 if coherence == 0 else math.exp(-s.control_period_s / coherence)
         kdb = [s.channel.k_factor_gs_db] + [s.channel.k_factor_air_db] * (n - 1)
         self.fading = [FadingStream(stream(s.seed, STREAM_FADING, i), kdb[i], rho) for i in range(n)]
+        # CSI estimation error and loss: one stream per link, drawn per block of CSI instants.
+        self.csi_period_us = round(s.csi_period_s * 1e6)
+        self.err_db, self.loss_p = s.csi.error_db, s.csi.loss_probability
+        self.err_rngs = [stream(s.seed, STREAM_CSI_ERROR, i) for i in range(n)] if self.err_db > 0 else None
+        self.loss_rngs = [stream(s.seed, STREAM_CSI_LOSS, i) for i in range(n)] if self.loss_p > 0 else None
+        self.csi_first = 0  # index of the first CSI instant of the block
+        self.csi_gain_block = np.ones((0, n))  # 10^(error_db * z / 10) per instant and link
+        self.csi_recv_block = np.ones((0, n), dtype=np.bool_)  # report got through
         # Mission positions and fading of the current block, filled by the motion process.
         self.block_start = 0
         self.node_xy_block = np.zeros((0, n, 2))
@@ -258,13 +109,28 @@ class World:
         self.periods_done = 0
 
     def fill_block(self, k0: int, periods: int) -> None:
-        """Positions and fading for control periods ``k0 .. k0+periods-1``."""
+        """Positions, fading and CSI error and loss for control periods ``k0 .. k0+periods-1``."""
         t = (k0 + np.arange(periods)) * self.dt_us / 1e6  # as the engine computes times
         self.node_xy_block = np.ascontiguousarray(np.stack([p.positions(t) for p in self.paths], axis=1))
         self.fade_block = np.ascontiguousarray(np.stack([f.next_block(periods) for f in self.fading], axis=1))
         self.node_block_flat = self.node_xy_block.reshape(-1)
         self.fade_block_flat = self.fade_block.reshape(-1)
         self.block_start = k0
+        # CSI instants i (at i * csi_period) within [k0, k0 + periods) control periods.
+        p_us = self.csi_period_us
+        first = -(-k0 * self.dt_us // p_us)
+        count = -(-(k0 + periods) * self.dt_us // p_us) - first
+        n = self.n_links
+        if self.err_rngs is None:
+            self.csi_gain_block = np.ones((count, n))
+        else:
+            z = np.stack([r.standard_normal(count) for r in self.err_rngs], axis=1)
+            self.csi_gain_block = 10.0 ** (self.err_db * z / 10.0)
+        if self.loss_rngs is None:
+            self.csi_recv_block = np.ones((count, n), dtype=np.bool_)
+        else:
+            self.csi_recv_block = np.stack([r.random(count) >= self.loss_p for r in self.loss_rngs], axis=1)
+        self.csi_first = first
 
     def true_link_state(self, tick: int) -> None:
         """Fill the true CSI and distance rows for control period ``tick`` (once per tick)."""
