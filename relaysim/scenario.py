@@ -182,6 +182,8 @@ class Scenario(_Model):
     seed: Annotated[int, Field(ge=0)] = 0
     strategy: str = "capf"
     strategy_params: dict[str, dict[str, Any]] = {}
+    #: auto: fused when the strategy and every model have compiled kernels, else event.
+    mode: Literal["auto", "event", "fused"] = "auto"
     control_period_s: Positive = 0.01
     duration: Duration
     ground_station: GroundStation = GroundStation()

@@ -111,6 +111,22 @@ class InfoBuffer(Mapping[str, float]):
         return len(self._keys)
 
 
+class FusedDecide(NamedTuple):
+    """What a strategy offers for fused mode (optional): a compiled decision kernel.
+
+    ``kernel`` is a module-level numba function (``relaysim._jit.kernel``) with the signature
+    ``kernel(time_s, relay_xy, heading, node_xy, csi, csi_time_s, rates_bps, throughput_bps,
+    prev_throughput_bps, params, info) -> (dx, dy)``: the Observation's fields, the strategy's
+    constants ``params`` (a float64 array) and ``info``, the array of its :class:`InfoBuffer`,
+    which the kernel fills. It must compute exactly what ``decide`` computes (call the same
+    kernel from both), so fused and event mode give identical results.
+    """
+
+    kernel: object
+    params: np.ndarray
+    info: InfoBuffer
+
+
 @runtime_checkable
 class Strategy(Protocol):
     """What a strategy plugin provides. The entry point names a class or factory that is called
@@ -121,3 +137,5 @@ class Strategy(Protocol):
     def reset(self, ctx: StrategyContext) -> None: ...
 
     def decide(self, obs: Observation) -> Decision: ...
+
+    # Optional, for fused mode: ``def fused(self) -> FusedDecide``, called after ``reset``.

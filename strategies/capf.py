@@ -16,7 +16,7 @@ from typing import ClassVar
 import numpy as np
 
 from relaysim._jit import kernel
-from relaysim.strategy import Decision, InfoBuffer, Observation, StrategyContext
+from relaysim.strategy import Decision, FusedDecide, InfoBuffer, Observation, StrategyContext
 
 #: Codes recorded as ``info.rule``: which branch of Algorithm 1 decided.
 RULE_THROUGHPUT_FELL = 0  # psi_k < psi_k-1: follow f_sum (line 6)
@@ -106,6 +106,26 @@ def capf_decide(
     return dx, dy
 
 
+@kernel
+def capf_fused(
+    t_s: float,
+    relay_xy: np.ndarray,
+    heading: np.ndarray,
+    node_xy: np.ndarray,
+    csi: np.ndarray,
+    csi_time: np.ndarray,
+    rates: np.ndarray,
+    psi: float,
+    prev_psi: float,
+    params: np.ndarray,
+    info: np.ndarray,
+) -> tuple[float, float]:
+    """Fused-mode entry (relaysim.strategy.FusedDecide): params = [delta_min, inclusive, w...]."""
+    return capf_decide(
+        relay_xy, heading, node_xy, csi, params[2:], psi, prev_psi, params[0], params[1] != 0.0, info
+    )
+
+
 def parse_angle_rule(angle_rule: str) -> bool:
     if angle_rule not in (">=", ">"):
         raise ValueError(f"angle_rule must be '>=' (Algorithm 1) or '>' (the prose), got {angle_rule!r}")
@@ -152,3 +172,7 @@ class Capf:
             self._info.array,
         )
         return Decision(direction, self._info)
+
+    def fused(self) -> FusedDecide:
+        params = np.concatenate(([self._delta_min, float(self._inclusive)], self._weights))
+        return FusedDecide(capf_fused, params, self._info)

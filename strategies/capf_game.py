@@ -15,7 +15,7 @@ from typing import ClassVar
 import numpy as np
 
 from relaysim._jit import kernel
-from relaysim.strategy import Decision, InfoBuffer, Observation, StrategyContext
+from relaysim.strategy import Decision, FusedDecide, InfoBuffer, Observation, StrategyContext
 from strategies.capf import H_FLOOR, INFO_KEYS, capf_decide, parse_angle_rule, resolve_delta_min
 
 
@@ -66,6 +66,27 @@ def game_decide(
     )
 
 
+@kernel
+def game_fused(
+    t_s: float,
+    relay_xy: np.ndarray,
+    heading: np.ndarray,
+    node_xy: np.ndarray,
+    csi: np.ndarray,
+    csi_time: np.ndarray,
+    rates: np.ndarray,
+    psi: float,
+    prev_psi: float,
+    params: np.ndarray,
+    info: np.ndarray,
+) -> tuple[float, float]:
+    """Fused-mode entry (relaysim.strategy.FusedDecide): params = [max_weight, delta_min,
+    inclusive]."""
+    return game_decide(
+        relay_xy, heading, node_xy, csi, rates, params[0], psi, prev_psi, params[1], params[2] != 0.0, info
+    )
+
+
 class CapfGame:
     """CAPF with eq. 14 weights recomputed every period (Algorithm 2)."""
 
@@ -104,3 +125,7 @@ class CapfGame:
             self._info.array,
         )
         return Decision(direction, self._info)
+
+    def fused(self) -> FusedDecide:
+        params = np.array([self.max_weight, self._delta_min, float(self._inclusive)])
+        return FusedDecide(game_fused, params, self._info)

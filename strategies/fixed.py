@@ -13,7 +13,7 @@ from typing import ClassVar
 import numpy as np
 
 from relaysim._jit import kernel
-from relaysim.strategy import Decision, Observation, StrategyContext
+from relaysim.strategy import Decision, FusedDecide, InfoBuffer, Observation, StrategyContext
 
 
 @kernel
@@ -39,6 +39,27 @@ def orbit_direction(
     return c * tx - s * ux, c * ty - s * uy, r - radius
 
 
+@kernel
+def fixed_fused(
+    t_s: float,
+    relay_xy: np.ndarray,
+    heading: np.ndarray,
+    node_xy: np.ndarray,
+    csi: np.ndarray,
+    csi_time: np.ndarray,
+    rates: np.ndarray,
+    psi: float,
+    prev_psi: float,
+    params: np.ndarray,
+    info: np.ndarray,
+) -> tuple[float, float]:
+    """Fused-mode entry (relaysim.strategy.FusedDecide): params = [cx, cy, radius, sign, gain]."""
+    dx, dy, info[0] = orbit_direction(
+        relay_xy, heading, params[0], params[1], params[2], params[3], params[4]
+    )
+    return dx, dy
+
+
 class FixedCruise:
     """Orbit a fixed circle (default: centred on the relay's start, 5 km radius)."""
 
@@ -60,13 +81,19 @@ class FixedCruise:
         self.convergence_gain = float(convergence_gain)
         self._sign = -1.0 if clockwise else 1.0
         self._cx = self._cy = 0.0
+        self._info = InfoBuffer(("radial_error_m",))
 
     def reset(self, ctx: StrategyContext) -> None:
         center = ctx.relay_start_xy_m if self.center_xy_m is None else self.center_xy_m
         self._cx, self._cy = float(center[0]), float(center[1])
+        self._info = InfoBuffer(("radial_error_m",))
 
     def decide(self, obs: Observation) -> Decision:
-        dx, dy, err = orbit_direction(
+        dx, dy, self._info.array[0] = orbit_direction(
             obs.relay_xy, obs.heading, self._cx, self._cy, self.radius_m, self._sign, self.convergence_gain
         )
-        return Decision((dx, dy), {"radial_error_m": err})
+        return Decision((dx, dy), self._info)
+
+    def fused(self) -> FusedDecide:
+        params = np.array([self._cx, self._cy, self.radius_m, self._sign, self.convergence_gain])
+        return FusedDecide(fixed_fused, params, self._info)

@@ -15,7 +15,7 @@ from relaysim import __version__, registry
 from relaysim.engine import processes as P
 from relaysim.engine.kernels import RATE_SUM
 from relaysim.engine.world import STREAM_STRATEGY, World, stream
-from relaysim.errors import StrategyRuntimeError
+from relaysim.errors import ScenarioError, StrategyRuntimeError
 from relaysim.recorder import Recorder
 from relaysim.scenario import Scenario
 from relaysim.strategy import StrategyContext
@@ -37,9 +37,13 @@ class RunResult:
     summary: dict = field(default_factory=dict)
 
 
-def with_run_settings(scenario: Scenario, strategy: str | None, seed: int | None) -> Scenario:
-    """The scenario with the strategy and seed a run actually uses."""
+def with_run_settings(
+    scenario: Scenario, strategy: str | None, seed: int | None, mode: str | None = None
+) -> Scenario:
+    """The scenario with the strategy, seed and mode a run actually uses."""
     update: dict[str, object] = {}
+    if mode is not None:
+        update["mode"] = mode
     if strategy is not None:
         update["strategy"] = strategy
     if seed is not None:
@@ -73,6 +77,7 @@ def simulate(
     *,
     strategy: str | None = None,
     seed: int | None = None,
+    mode: str | None = None,
     out_dir: str | Path = "results",
     progress: Callable[[int], None] | None = None,
 ) -> RunResult:
@@ -81,7 +86,7 @@ def simulate(
     Raises a :class:`~relaysim.errors.RelaysimError` subclass for anything the user can fix;
     a run that fails part-way leaves its recorded chunks readable and its manifest ``failed``.
     """
-    s = with_run_settings(scenario, strategy, seed)
+    s = with_run_settings(scenario, strategy, seed, mode)
     origin = registry.info(s.strategy)
     instance = registry.create(s.strategy, s.params_for(s.strategy))
     return simulate_with(instance, s, out_dir=out_dir, progress=progress, origin=origin)
@@ -136,7 +141,8 @@ def simulate_with(
             strat.reset(ctx)
         except Exception as exc:  # noqa: BLE001
             raise StrategyRuntimeError(name, 0, f"reset() raised {type(exc).__name__}: {exc}") from exc
-        _run_events(s, world, strat, name, rec, progress)
+        mode, reason = choose_mode(s, strat, name)
+        _run_events(s, world, strat, name, rec, progress, mode)
     except BaseException as exc:
         rec.fail(exc)
         raise
@@ -157,6 +163,8 @@ def simulate_with(
         "strategy_distribution": where.distribution,
         "strategy_version": where.version,
         "n_mission_uavs": len(s.mission_uavs),
+        "mode": mode,
+        "mode_reason": reason,
     }
     rec.close(summary, {"mean_rate_bps": link_mean})
     return RunResult(
@@ -173,19 +181,54 @@ def simulate_with(
     )
 
 
-def _run_events(s: Scenario, world: World, strat, name: str, rec: Recorder, progress) -> None:
+def choose_mode(s: Scenario, strat, name: str) -> tuple[str, str]:
+    """(mode, why) for a run: fused needs a strategy with a compiled kernel and CSI instants on
+    control ticks; ``auto`` falls back to event mode, ``fused`` says what is missing."""
+    missing = None
+    if not callable(getattr(strat, "fused", None)):
+        missing = f"strategy '{name}' has no compiled kernel (no fused() method)"
+    elif round(s.csi_period_s * 1e6) % round(s.control_period_s * 1e6):
+        missing = "csi.period_s is not a whole number of control periods"
+    if s.mode == "event":
+        return "event", "event mode was asked for"
+    if missing is None:
+        why = (
+            "fused mode was asked for"
+            if s.mode == "fused"
+            else "the strategy and every model have compiled kernels"
+        )
+        return "fused", why
+    if s.mode == "fused":
+        raise ScenarioError(f"fused mode is not possible: {missing}; use mode: auto or event")
+    return "event", missing
+
+
+def _run_events(s: Scenario, world: World, strat, name: str, rec: Recorder, progress, mode: str) -> None:
     env = simpy.Environment()
     periods = s.duration.control_periods
     dt_us = P.us(s.control_period_s)
     end_us = periods * dt_us
     turn = s.relay.max_turn_rate_rad_s
     max_turn_rad = math.inf if turn is None else turn * s.control_period_s
+    every = s.record.every_periods
     env.process(P.motion(env, world, periods, dt_us, progress))
-    env.process(P.csi_feedback(env, world, P.us(s.csi_period_s), dt_us, end_us))
-    ctrl = env.process(
-        P.control(env, world, strat, name, periods, dt_us, max_turn_rad, s.relay.speed_mps, rec.start_columns)
-    )
-    env.process(P.record(env, world, rec, s.record.every_periods, dt_us, end_us))
+    if mode == "fused":
+        from relaysim.engine.fused import fused_control
+
+        fused = strat.fused()
+        ctrl = env.process(
+            fused_control(
+                env, world, fused, name, periods, dt_us, max_turn_rad, s.relay.speed_mps, rec, every
+            )
+        )
+    else:
+        env.process(P.csi_feedback(env, world, P.us(s.csi_period_s), dt_us, end_us))
+        ctrl = env.process(
+            P.control(
+                env, world, strat, name, periods, dt_us, max_turn_rad, s.relay.speed_mps, rec.start_columns
+            )
+        )
+        env.process(P.record(env, world, rec, every, dt_us, end_us))
     env.run(until=ctrl)
     if progress is not None:
         progress(periods)
