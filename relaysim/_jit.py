@@ -22,10 +22,13 @@ _ROOT = Path(__file__).resolve().parent
 
 
 def _source_hash() -> str:
+    """Hash of numba's version and every relaysim source file that defines kernels."""
     digest = hashlib.sha256(numba.__version__.encode())
     for folder in (_ROOT, _ROOT.parent / "strategies"):
         for path in sorted(folder.rglob("*.py")):
-            digest.update(path.read_bytes())
+            source = path.read_bytes()
+            if b"@kernel" in source or b"njit" in source:
+                digest.update(path.name.encode() + source)
     return digest.hexdigest()[:16]
 
 
@@ -37,7 +40,7 @@ if not os.environ.get("NUMBA_CACHE_DIR"):
 
 #: Decorator for per-period model functions: nopython, cached on disk, no fastmath (results must
 #: not depend on how the compiler reorders arithmetic).
-kernel = numba.njit(cache=True, nogil=True)
+kernel = numba.njit(cache=True, nogil=True, inline="always")
 
 
 def bind(dispatcher, *example_args):

@@ -60,7 +60,9 @@ def link_csi(
         dy = node_xy[i, 1] - relay_y
         d = math.sqrt(dx * dx + dy * dy + dz2[i])
         d_out[i] = d
-        h_out[i] = snr_ref * (d_ref / d) ** alpha * fade[i]
+        g = d_ref / d
+        # NOTE: alpha = 2 (the paper's LOS law) as a product: pow() is several times slower.
+        h_out[i] = snr_ref * (g * g if alpha == 2.0 else g**alpha) * fade[i]
 
 
 @kernel

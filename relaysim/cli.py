@@ -66,8 +66,13 @@ def _scenario_options(f):
     metavar="DIR",
     help="Results folder (a Parquet dataset).",
 )
+@click.option(
+    "--mode",
+    type=click.Choice(["auto", "event", "fused"]),
+    help="auto (default): fused when the strategy has a compiled kernel; event: SimPy every period.",
+)
 @click.option("--quiet", "-q", is_flag=True, help="No progress bar and no summary table.")
-def run(scenario, strategy, seed, overrides, out_dir, quiet):
+def run(scenario, strategy, seed, overrides, out_dir, mode, quiet):
     """Run one strategy on a scenario and write the results.
 
     SCENARIO is a YAML file or the name of a bundled scenario (default, paper-s1, paper-s2,
@@ -81,7 +86,7 @@ def run(scenario, strategy, seed, overrides, out_dir, quiet):
     total = s.duration.control_periods
     started = time.perf_counter()
     if quiet:
-        result = simulate(s, strategy=strategy, seed=seed, out_dir=out_dir)
+        result = simulate(s, strategy=strategy, seed=seed, mode=mode, out_dir=out_dir)
     else:
         columns = (
             TextColumn("[bold]{task.description}"),
@@ -99,7 +104,7 @@ def run(scenario, strategy, seed, overrides, out_dir, quiet):
                 rate = f"{done / elapsed / 1e3:,.0f} k/s" if elapsed > 0 and done else ""
                 bar.update(task, completed=done, rate=rate)
 
-            result = simulate(s, strategy=strategy, seed=seed, out_dir=out_dir, progress=progress)
+            result = simulate(s, strategy=strategy, seed=seed, mode=mode, out_dir=out_dir, progress=progress)
     if not quiet:
         _print_summary(result, path)
 
@@ -114,6 +119,7 @@ def _print_summary(r, path) -> None:
     t.add_row("mean planned throughput", f"{r.mean_planned_throughput_bps:.4f} bit/s")
     for node, rate in r.link_mean_rate_bps.items():
         t.add_row(f"  link {node} mean rate", f"{rate:.4f} bit/s")
+    t.add_row("mode", f"{r.summary['mode']}: {r.summary['mode_reason']}")
     t.add_row("wall time", f"{r.wall_s:.2f} s ({r.summary['us_per_period']:.2f} µs / period)")
     out.print(t)
     out.print(f"results: {r.out_dir}/ (tables trace, links, summary, link_summary; runs/)", soft_wrap=True)

@@ -21,12 +21,13 @@ NAMED_TABLES: dict[str, tuple[tuple[float, ...], tuple[float, ...]]] = {
 
 
 @kernel
-def mode_of(h: float, thresholds: np.ndarray) -> int:
-    """Index of the rate mode for SNR ``h`` (number of thresholds ``<= h``)."""
+def mode_of(h: float, table: np.ndarray) -> int:
+    """Index of the rate mode for SNR ``h``: the number of thresholds ``<= h``. ``table`` is
+    :attr:`RateTable.table`, row 0 the lower bound of each mode, row 1 its rate."""
     m = 0
-    for t in thresholds:
-        if h >= t:
-            m += 1
+    for c in range(1, table.shape[1]):
+        if h >= table[0, c]:
+            m = c
         else:
             break
     return m
@@ -59,6 +60,11 @@ class RateTable:
     @classmethod
     def named(cls, name: str) -> RateTable:
         return cls.from_values(*NAMED_TABLES[name])
+
+    @property
+    def table(self) -> np.ndarray:
+        """``[lower bound of each mode; its rate]``, shape (2, modes): the compiled form."""
+        return np.stack([self.lower_bounds, self.rates_bps])
 
     @property
     def lower_bounds(self) -> np.ndarray:

@@ -43,4 +43,4 @@ def test_rate_is_non_decreasing_in_snr(values):
 @given(st.floats(0, 100, allow_nan=False))
 def test_compiled_mode_matches_searchsorted(h):
     t = RateTable.named("table2")
-    assert mode_of(h, t.thresholds) == int(t.mode(h))
+    assert mode_of(h, t.table) == int(t.mode(h))

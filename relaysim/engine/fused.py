@@ -47,7 +47,8 @@ import numpy as np
 from numba import njit
 
 from relaysim.engine.kernels import (
-    CSI_REP, CSI_TIME, D_TRUE, H_TRUE, RATES_REP, X, Y, HX, HY, fly, receive, record_row, sense,
+    CSI_REP, CSI_TIME, D_TRUE, H_TRUE, RATES_REP, X, Y, HX, HY, advance, receive, record_row,
+    sense_at,
 )
 from {module} import {name} as decide
 
@@ -58,9 +59,6 @@ def run_stretch(k, k_end, skip_csi, csi_at_end, si, sf, relay, node_block, fade_
                 meas_tick, meas_csi, meas_d, meas_xy, meas_recv):
     n = dz2.shape[0]
     lf = links.reshape(-1)
-    tf = table.reshape(-1)
-    nbf = node_block.reshape(-1)
-    fbf = fade_block.reshape(-1)
     block_start, csi_every, every, dt_us, csi_first = si[0], si[1], si[2], si[3], si[4]
     latency_zero = si[5] != 0
     missing, true_tick = si[6], si[7]
@@ -77,7 +75,7 @@ def run_stretch(k, k_end, skip_csi, csi_at_end, si, sf, relay, node_block, fade_
         j = tick - block_start
         # CSI phase: measure; deliver at once, or keep the report for a delayed delivery.
         if tick % csi_every == 0 and not (tick == k and skip_csi):
-            sense(j, relay, nbf, fbf, dz2, chan, lf)
+            sense_at(relay, node_block[j], fade_block[j], dz2, chan, links)
             true_tick = tick
             r = tick // csi_every - csi_first
             for i in range(n):
@@ -96,7 +94,7 @@ def run_stretch(k, k_end, skip_csi, csi_at_end, si, sf, relay, node_block, fade_
             break  # csi_at_end: a delivery is due before this period's control
         # Control phase.
         if true_tick != tick:
-            sense(j, relay, nbf, fbf, dz2, chan, lf)
+            sense_at(relay, node_block[j], fade_block[j], dz2, chan, links)
             true_tick = tick
         psi = planned
         dx = 0.0
@@ -109,7 +107,7 @@ def run_stretch(k, k_end, skip_csi, csi_at_end, si, sf, relay, node_block, fade_
                 sf[7] = dx
                 sf[8] = dy
                 break
-        achieved_sum += fly(relay, dx, dy, max_turn, step_m, t_s, lf, tf, range_m)
+        achieved_sum += advance(relay, dx, dy, max_turn, step_m, t_s, links, table, range_m)
         planned_sum += psi
         prev = psi
         # Record phase.
@@ -130,20 +128,16 @@ def run_stretch(k, k_end, skip_csi, csi_at_end, si, sf, relay, node_block, fade_
 def floor_loop(periods, relay, node_xy, fade, dz2, chan, links, node_rep, table, received,
                params, info, max_turn, step_m, range_m, dt_us):
     """The same per-period arithmetic with no framework: no stretches, no recording."""
-    lf = links.reshape(-1)
-    tf = table.reshape(-1)
-    nbf = node_xy.reshape(-1)
-    fbf = fade.reshape(-1)
     prev = math.nan
     total = 0.0
     for tick in range(periods):
         t_s = tick * dt_us / 1e6
-        sense(tick, relay, nbf, fbf, dz2, chan, lf)
+        sense_at(relay, node_xy[tick], fade[tick], dz2, chan, links)
         psi, missing = receive(t_s, links[H_TRUE], links[D_TRUE], node_xy[tick], received, links,
                                node_rep, table, range_m)
         dx, dy = decide(t_s, relay[X:Y + 1], relay[HX:HY + 1], node_rep, links[CSI_REP],
                         links[CSI_TIME], links[RATES_REP], psi, prev, params, info)
-        total += fly(relay, dx, dy, max_turn, step_m, t_s, lf, tf, range_m)
+        total += advance(relay, dx, dy, max_turn, step_m, t_s, links, table, range_m)
         prev = psi
     return total
 '''

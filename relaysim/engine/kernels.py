@@ -44,7 +44,6 @@ def receive(
     n = csi.shape[0]
     psi = 0.0
     missing = 0
-    thresholds = table[0, 1:]
     for i in range(n):
         if received[i]:
             links[CSI_REP, i] = csi[i]
@@ -56,7 +55,7 @@ def receive(
             missing += 1
             m = -1
         elif links[D_REP, i] <= range_m:
-            m = mode_of(links[CSI_REP, i], thresholds)
+            m = mode_of(links[CSI_REP, i], table)
         else:
             m = -1
         links[MODE, i] = m
@@ -64,6 +63,20 @@ def receive(
         links[RATES_REP, i] = rate
         psi += rate
     return psi, missing
+
+
+@kernel
+def sense_at(
+    relay: np.ndarray,
+    node_xy: np.ndarray,
+    fade: np.ndarray,
+    dz2: np.ndarray,
+    chan: np.ndarray,
+    links: np.ndarray,
+) -> None:
+    """True CSI and distance of every link (``links`` is the 2-D state array) for the relay's
+    current position, nodes at ``node_xy`` and fading ``fade``."""
+    link_csi(relay[X], relay[Y], node_xy, dz2, fade, chan, links[H_TRUE], links[D_TRUE])
 
 
 @kernel
@@ -76,19 +89,16 @@ def sense(
     chan: np.ndarray,
     links: np.ndarray,
 ) -> None:
-    """True CSI and distance of every link at row ``j`` of the current block (a control tick).
-    ``node_block``, ``fade_block`` and ``links`` are flat views of the block and state arrays."""
+    """:func:`sense_at` row ``j`` of the current block; ``node_block``, ``fade_block`` and
+    ``links`` are flat views (for calls from Python)."""
     n = dz2.shape[0]
-    L = links.reshape((ROWS, n))
-    link_csi(
-        relay[X],
-        relay[Y],
+    sense_at(
+        relay,
         node_block.reshape((-1, n, 2))[j],
-        dz2,
         fade_block.reshape((-1, n))[j],
+        dz2,
         chan,
-        L[H_TRUE],
-        L[D_TRUE],
+        links.reshape((ROWS, n)),
     )
 
 
@@ -125,7 +135,7 @@ def sense_and_receive(
 
 
 @kernel
-def fly(
+def advance(
     relay: np.ndarray,
     dx: float,
     dy: float,
@@ -138,15 +148,32 @@ def fly(
 ) -> float:
     """End of a control period: account for it (see :func:`account`), then turn towards
     ``(dx, dy)`` within the limit (``dx = dy = 0``: keep the heading) and advance one period.
-    The position the period started from stays in ``relay[X0], relay[Y0]``. ``links`` and
-    ``table`` are flat views."""
-    achieved = account(t_s, links.reshape((ROWS, -1)), table.reshape((2, -1)), range_m)
+    The position the period started from stays in ``relay[X0], relay[Y0]``."""
+    achieved = account(t_s, links, table, range_m)
     if dx != 0.0 or dy != 0.0:
         relay[HX], relay[HY] = steer(relay[HX], relay[HY], dx, dy, max_turn_rad)
     relay[X0], relay[Y0] = relay[X], relay[Y]
     relay[X] += step_m * relay[HX]
     relay[Y] += step_m * relay[HY]
     return achieved
+
+
+@kernel
+def fly(
+    relay: np.ndarray,
+    dx: float,
+    dy: float,
+    max_turn_rad: float,
+    step_m: float,
+    t_s: float,
+    links: np.ndarray,
+    table: np.ndarray,
+    range_m: float,
+) -> float:
+    """:func:`advance` with flat ``links`` and ``table`` views (for calls from Python)."""
+    return advance(
+        relay, dx, dy, max_turn_rad, step_m, t_s, links.reshape((ROWS, -1)), table.reshape((2, -1)), range_m
+    )
 
 
 @kernel

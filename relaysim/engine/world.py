@@ -67,7 +67,7 @@ class World:
         self.dz2 = self.channel.dz2
         self.range_m = s.channel.range_m
         #: [lower bound of each mode; its rate]: shape (2, modes)
-        self.table = np.stack([s.rate_table.lower_bounds, s.rate_table.rates_bps])
+        self.table = s.rate_table.table
         self.dt_s = s.control_period_s
         self.dt_us = round(s.control_period_s * 1e6)
         coherence = s.channel.coherence_time_s
