@@ -10,9 +10,39 @@ however long the run.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
+
+from relaysim._jit import kernel
+
+
+@kernel
+def circle_positions(t_s: np.ndarray, cx: float, cy: float, radius: float, period_s: float,
+                     phase: float, sign: float, out: np.ndarray) -> None:
+    """Positions on a circle at times ``t_s`` into ``out`` (len(t), 2); ``sign`` -1 is clockwise."""
+    for k in range(t_s.shape[0]):
+        turns = (phase + t_s[k] / period_s) % 1.0
+        angle = 2.0 * math.pi * turns * sign
+        out[k, 0] = cx + radius * math.cos(angle)
+        out[k, 1] = cy + radius * math.sin(angle)
+
+
+@kernel
+def polyline_positions(t_s: np.ndarray, vertices: np.ndarray, cum: np.ndarray, speed: float,
+                       phase: float, out: np.ndarray) -> None:
+    """Positions on a closed polyline (cumulative lengths ``cum``) at times ``t_s`` into ``out``."""
+    n = vertices.shape[0]
+    length = cum[n]
+    seg = 0
+    for k in range(t_s.shape[0]):
+        s = (phase * length + speed * t_s[k]) % length
+        if not (cum[seg] <= s < cum[seg + 1]):  # times are usually ascending: rarely searched
+            seg = min(max(np.searchsorted(cum, s, side="right") - 1, 0), n - 1)
+        nxt = (seg + 1) % n
+        frac = (s - cum[seg]) / (cum[seg + 1] - cum[seg])
+        out[k, 0] = vertices[seg, 0] + (vertices[nxt, 0] - vertices[seg, 0]) * frac
+        out[k, 1] = vertices[seg, 1] + (vertices[nxt, 1] - vertices[seg, 1]) * frac
 
 
 @dataclass(frozen=True, slots=True)
@@ -34,13 +64,12 @@ class Circle:
         return self.length_m / self.speed_mps
 
     def positions(self, t_s: np.ndarray) -> np.ndarray:
-        t = np.asarray(t_s, dtype=np.float64)
-        turns = np.mod(self.start_phase + t / self.loop_period_s, 1.0)
-        angle = 2.0 * math.pi * turns * (-1.0 if self.clockwise else 1.0)
-        out = np.empty(t.shape + (2,))
-        out[..., 0] = self.center_xy_m[0] + self.radius_m * np.cos(angle)
-        out[..., 1] = self.center_xy_m[1] + self.radius_m * np.sin(angle)
-        return out
+        t = np.ascontiguousarray(t_s, dtype=np.float64)
+        out = np.empty((t.size, 2))
+        circle_positions(t.reshape(-1), float(self.center_xy_m[0]), float(self.center_xy_m[1]),
+                         float(self.radius_m), self.loop_period_s, float(self.start_phase),
+                         -1.0 if self.clockwise else 1.0, out)
+        return out.reshape(t.shape + (2,))
 
 
 @dataclass(frozen=True, slots=True)
@@ -53,12 +82,17 @@ class Polyline:
     vertices_m: tuple[tuple[float, float], ...]
     speed_mps: float
     start_phase: float = 0.0
+    _v: np.ndarray = field(init=False, repr=False, compare=False)
+    _cum: np.ndarray = field(init=False, repr=False, compare=False)
 
-    def _geometry(self) -> tuple[np.ndarray, np.ndarray]:
+    def __post_init__(self) -> None:
         v = np.asarray(self.vertices_m, dtype=np.float64)
         seg = np.roll(v, -1, axis=0) - v
-        cum = np.concatenate(([0.0], np.cumsum(np.hypot(seg[:, 0], seg[:, 1]))))
-        return v, cum
+        object.__setattr__(self, "_v", v)
+        object.__setattr__(self, "_cum", np.concatenate(([0.0], np.cumsum(np.hypot(seg[:, 0], seg[:, 1])))))
+
+    def _geometry(self) -> tuple[np.ndarray, np.ndarray]:
+        return self._v, self._cum
 
     @property
     def length_m(self) -> float:
@@ -69,15 +103,11 @@ class Polyline:
         return self.length_m / self.speed_mps
 
     def positions(self, t_s: np.ndarray) -> np.ndarray:
-        t = np.asarray(t_s, dtype=np.float64)
+        t = np.ascontiguousarray(t_s, dtype=np.float64)
         v, cum = self._geometry()
-        length = cum[-1]
-        s = np.mod(self.start_phase * length + self.speed_mps * t, length)
-        seg = np.clip(np.searchsorted(cum, s, side="right") - 1, 0, len(v) - 1)
-        a = v[seg]
-        b = v[(seg + 1) % len(v)]
-        frac = ((s - cum[seg]) / (cum[seg + 1] - cum[seg]))[..., None]
-        return a + (b - a) * frac
+        out = np.empty((t.size, 2))
+        polyline_positions(t.reshape(-1), v, cum, float(self.speed_mps), float(self.start_phase), out)
+        return out.reshape(t.shape + (2,))
 
 
 def rectangle(
