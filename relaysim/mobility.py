@@ -18,8 +18,16 @@ from relaysim._jit import kernel
 
 
 @kernel
-def circle_positions(t_s: np.ndarray, cx: float, cy: float, radius: float, period_s: float,
-                     phase: float, sign: float, out: np.ndarray) -> None:
+def circle_positions(
+    t_s: np.ndarray,
+    cx: float,
+    cy: float,
+    radius: float,
+    period_s: float,
+    phase: float,
+    sign: float,
+    out: np.ndarray,
+) -> None:
     """Positions on a circle at times ``t_s`` into ``out`` (len(t), 2); ``sign`` -1 is clockwise."""
     for k in range(t_s.shape[0]):
         turns = (phase + t_s[k] / period_s) % 1.0
@@ -29,8 +37,9 @@ def circle_positions(t_s: np.ndarray, cx: float, cy: float, radius: float, perio
 
 
 @kernel
-def polyline_positions(t_s: np.ndarray, vertices: np.ndarray, cum: np.ndarray, speed: float,
-                       phase: float, out: np.ndarray) -> None:
+def polyline_positions(
+    t_s: np.ndarray, vertices: np.ndarray, cum: np.ndarray, speed: float, phase: float, out: np.ndarray
+) -> None:
     """Positions on a closed polyline (cumulative lengths ``cum``) at times ``t_s`` into ``out``."""
     n = vertices.shape[0]
     length = cum[n]
@@ -66,9 +75,16 @@ class Circle:
     def positions(self, t_s: np.ndarray) -> np.ndarray:
         t = np.ascontiguousarray(t_s, dtype=np.float64)
         out = np.empty((t.size, 2))
-        circle_positions(t.reshape(-1), float(self.center_xy_m[0]), float(self.center_xy_m[1]),
-                         float(self.radius_m), self.loop_period_s, float(self.start_phase),
-                         -1.0 if self.clockwise else 1.0, out)
+        circle_positions(
+            t.reshape(-1),
+            float(self.center_xy_m[0]),
+            float(self.center_xy_m[1]),
+            float(self.radius_m),
+            self.loop_period_s,
+            float(self.start_phase),
+            -1.0 if self.clockwise else 1.0,
+            out,
+        )
         return out.reshape(t.shape + (2,))
 
 

@@ -33,10 +33,15 @@ H_FLOOR = 1e-12
 
 @kernel
 def synthetic_force(
-    relay_x: float, relay_y: float, node_xy: np.ndarray, csi: np.ndarray, weights: np.ndarray
+    relay_x: float,
+    relay_y: float,
+    node_xy: np.ndarray,
+    csi: np.ndarray,
+    weights: np.ndarray,
+    w0: int = 0,
 ) -> tuple[float, float]:
-    """F_sum / F (eq. 8): sum_i (w_i / h_i) * unit(node_i - relay). A node exactly under the
-    relay has no direction and contributes nothing."""
+    """F_sum / F (eq. 8): sum_i (w_i / h_i) * unit(node_i - relay), with w_i = weights[w0 + i].
+    A node exactly under the relay has no direction and contributes nothing."""
     fx = 0.0
     fy = 0.0
     for i in range(node_xy.shape[0]):
@@ -46,7 +51,7 @@ def synthetic_force(
         if r == 0.0:
             continue
         h = csi[i] if csi[i] > H_FLOOR else H_FLOOR
-        c = weights[i] / (h * r)
+        c = weights[w0 + i] / (h * r)
         fx += c * dx
         fy += c * dy
     return fx, fy
@@ -96,13 +101,17 @@ def capf_decide(
     delta_min: float,
     inclusive: bool,
     info: np.ndarray,
+    w0: int = 0,
+    i0: int = 0,
 ) -> tuple[float, float]:
-    """One CAPF decision: synthetic force (eq. 8) then the decision rule. Writes the rule code
-    and delta_k into ``info[0]`` and ``info[1]``; returns the direction."""
-    fx, fy = synthetic_force(relay_xy[0], relay_xy[1], node_xy, csi, weights)
+    """One CAPF decision: synthetic force (eq. 8) then the decision rule. The weights are
+    ``weights[w0:]``; writes the rule code and delta_k into ``info[i0]`` and ``info[i0 + 1]``
+    (offsets rather than slices: a slice per period costs reference counting in compiled code).
+    Returns the direction."""
+    fx, fy = synthetic_force(relay_xy[0], relay_xy[1], node_xy, csi, weights, w0)
     dx, dy, delta, rule = capf_rule(heading[0], heading[1], fx, fy, psi, prev_psi, delta_min, inclusive)
-    info[0] = rule
-    info[1] = delta
+    info[i0] = rule
+    info[i0 + 1] = delta
     return dx, dy
 
 
@@ -122,7 +131,7 @@ def capf_fused(
 ) -> tuple[float, float]:
     """Fused-mode entry (relaysim.strategy.FusedDecide): params = [delta_min, inclusive, w...]."""
     return capf_decide(
-        relay_xy, heading, node_xy, csi, params[2:], psi, prev_psi, params[0], params[1] != 0.0, info
+        relay_xy, heading, node_xy, csi, params, psi, prev_psi, params[0], params[1] != 0.0, info, 2, 0
     )
 
 

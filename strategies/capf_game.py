@@ -21,7 +21,7 @@ from strategies.capf import H_FLOOR, INFO_KEYS, capf_decide, parse_angle_rule, r
 
 @kernel
 def game_weights(csi: np.ndarray, rates: np.ndarray, max_weight: float, out: np.ndarray) -> int:
-    """Eq. 14 weights into ``out``; returns I, the index of the largest ln(C_i / h_i)."""
+    """Eq. 14 weights into ``out[:n]``; returns I, the index of the largest ln(C_i / h_i)."""
     n = csi.shape[0]
     best = -1
     best_ratio = 0.0
@@ -56,14 +56,11 @@ def game_decide(
     inclusive: bool,
     info: np.ndarray,
 ) -> tuple[float, float]:
-    """Algorithm 2: eq. 14 weights into ``info[:n+1]``, then the CAPF decision with them
-    (``info[n:n+2]`` = rule, delta_k), and I in ``info[n+2]``. Returns the direction."""
+    """Algorithm 2: eq. 14 weights into ``info[:n]`` (n links), then the CAPF decision with them
+    (``info[n], info[n+1]`` = rule, delta_k), and I in ``info[n+2]``. Returns the direction."""
     n = csi.shape[0]
-    weights = info[:n]
-    info[n + 2] = game_weights(csi, rates, max_weight, weights)
-    return capf_decide(
-        relay_xy, heading, node_xy, csi, weights, psi, prev_psi, delta_min, inclusive, info[n : n + 2]
-    )
+    info[n + 2] = game_weights(csi, rates, max_weight, info)
+    return capf_decide(relay_xy, heading, node_xy, csi, info, psi, prev_psi, delta_min, inclusive, info, 0, n)
 
 
 @kernel

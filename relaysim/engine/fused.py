@@ -66,6 +66,10 @@ def run_stretch(k, k_end, skip_csi, csi_at_end, si, sf, relay, node_block, fade_
     achieved_sum, planned_sum = sf[2], sf[3]
     max_turn, step_m, range_m = sf[4], sf[5], sf[6]
     csi = np.empty(n)
+    # Views made once: making them every period costs reference counting in compiled code.
+    h_true, d_true = links[H_TRUE], links[D_TRUE]
+    relay_xy, heading = relay[X:Y + 1], relay[HX:HY + 1]
+    csi_rep, csi_time, rates_rep = links[CSI_REP], links[CSI_TIME], links[RATES_REP]
     rows = 0
     measured = 0
     status = 0
@@ -75,18 +79,18 @@ def run_stretch(k, k_end, skip_csi, csi_at_end, si, sf, relay, node_block, fade_
         j = tick - block_start
         # CSI phase: measure; deliver at once, or keep the report for a delayed delivery.
         if tick % csi_every == 0 and not (tick == k and skip_csi):
-            sense_at(relay, node_block[j], fade_block[j], dz2, chan, links)
+            sense_at(relay, node_block[j], fade_block[j], dz2, chan, h_true, d_true)
             true_tick = tick
             r = tick // csi_every - csi_first
             for i in range(n):
-                csi[i] = links[H_TRUE, i] * gain_block[r, i]
+                csi[i] = h_true[i] * gain_block[r, i]
             if latency_zero:
-                planned, missing = receive(t_s, csi, links[D_TRUE], node_block[j], recv_block[r],
-                                           links, node_rep, table, range_m)
+                planned, missing = receive(t_s, csi, d_true, node_block[j], recv_block[r], links,
+                                           node_rep, table, range_m)
             else:
                 meas_tick[measured] = tick
                 meas_csi[measured] = csi
-                meas_d[measured] = links[D_TRUE]
+                meas_d[measured] = d_true
                 meas_xy[measured] = node_block[j]
                 meas_recv[measured] = recv_block[r]
                 measured += 1
@@ -94,14 +98,14 @@ def run_stretch(k, k_end, skip_csi, csi_at_end, si, sf, relay, node_block, fade_
             break  # csi_at_end: a delivery is due before this period's control
         # Control phase.
         if true_tick != tick:
-            sense_at(relay, node_block[j], fade_block[j], dz2, chan, links)
+            sense_at(relay, node_block[j], fade_block[j], dz2, chan, h_true, d_true)
             true_tick = tick
         psi = planned
         dx = 0.0
         dy = 0.0
         if missing == 0:
-            dx, dy = decide(t_s, relay[X:Y + 1], relay[HX:HY + 1], node_rep, links[CSI_REP],
-                            links[CSI_TIME], links[RATES_REP], psi, prev, params, info)
+            dx, dy = decide(t_s, relay_xy, heading, node_rep, csi_rep, csi_time, rates_rep, psi, prev,
+                            params, info)
             if not (math.isfinite(dx) and math.isfinite(dy)) or (dx == 0.0 and dy == 0.0):
                 status = 1
                 sf[7] = dx
@@ -128,15 +132,18 @@ def run_stretch(k, k_end, skip_csi, csi_at_end, si, sf, relay, node_block, fade_
 def floor_loop(periods, relay, node_xy, fade, dz2, chan, links, node_rep, table, received,
                params, info, max_turn, step_m, range_m, dt_us):
     """The same per-period arithmetic with no framework: no stretches, no recording."""
+    h_true, d_true = links[H_TRUE], links[D_TRUE]
+    relay_xy, heading = relay[X:Y + 1], relay[HX:HY + 1]
+    csi_rep, csi_time, rates_rep = links[CSI_REP], links[CSI_TIME], links[RATES_REP]
     prev = math.nan
     total = 0.0
     for tick in range(periods):
         t_s = tick * dt_us / 1e6
-        sense_at(relay, node_xy[tick], fade[tick], dz2, chan, links)
-        psi, missing = receive(t_s, links[H_TRUE], links[D_TRUE], node_xy[tick], received, links,
-                               node_rep, table, range_m)
-        dx, dy = decide(t_s, relay[X:Y + 1], relay[HX:HY + 1], node_rep, links[CSI_REP],
-                        links[CSI_TIME], links[RATES_REP], psi, prev, params, info)
+        sense_at(relay, node_xy[tick], fade[tick], dz2, chan, h_true, d_true)
+        psi, missing = receive(t_s, h_true, d_true, node_xy[tick], received, links, node_rep, table,
+                               range_m)
+        dx, dy = decide(t_s, relay_xy, heading, node_rep, csi_rep, csi_time, rates_rep, psi, prev,
+                        params, info)
         total += advance(relay, dx, dy, max_turn, step_m, t_s, links, table, range_m)
         prev = psi
     return total

@@ -72,11 +72,12 @@ def sense_at(
     fade: np.ndarray,
     dz2: np.ndarray,
     chan: np.ndarray,
-    links: np.ndarray,
+    h_true: np.ndarray,
+    d_true: np.ndarray,
 ) -> None:
-    """True CSI and distance of every link (``links`` is the 2-D state array) for the relay's
-    current position, nodes at ``node_xy`` and fading ``fade``."""
-    link_csi(relay[X], relay[Y], node_xy, dz2, fade, chan, links[H_TRUE], links[D_TRUE])
+    """True CSI and distance of every link into the state rows ``h_true`` and ``d_true``, for
+    the relay's current position, nodes at ``node_xy`` and fading ``fade``."""
+    link_csi(relay[X], relay[Y], node_xy, dz2, fade, chan, h_true, d_true)
 
 
 @kernel
@@ -92,13 +93,15 @@ def sense(
     """:func:`sense_at` row ``j`` of the current block; ``node_block``, ``fade_block`` and
     ``links`` are flat views (for calls from Python)."""
     n = dz2.shape[0]
+    L = links.reshape((ROWS, n))
     sense_at(
         relay,
         node_block.reshape((-1, n, 2))[j],
         fade_block.reshape((-1, n))[j],
         dz2,
         chan,
-        links.reshape((ROWS, n)),
+        L[H_TRUE],
+        L[D_TRUE],
     )
 
 
