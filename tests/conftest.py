@@ -13,12 +13,13 @@ import pytest
 import yaml
 from hypothesis import settings
 
+from relaysim.scenario import scenario_from_dict
+
 # The first call of a numba kernel compiles it (or loads it from the cache): that is not what
 # property tests time, so they have no deadline.
 settings.register_profile("relaysim", deadline=None)
 settings.load_profile("relaysim")
 
-from relaysim.scenario import scenario_from_dict
 
 ROOT = Path(__file__).resolve().parents[1]
 
