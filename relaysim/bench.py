@@ -1,20 +1,28 @@
-"""``relaysim bench``: time the control loop and measure peak memory.
+"""``relaysim bench``: time the control loop in event and fused mode against a bare floor, and
+measure start-up and peak memory.
 
 Timings are wall-clock medians over repeated runs in this process, after a warm-up run that
-compiles (or loads from the on-disk cache) every kernel. Memory is the peak RSS of a separate
-``relaysim run`` process, so it is not mixed with this process's own allocations; two run lengths
-show whether memory is flat in the run length.
+compiles (or loads from the on-disk cache) every kernel, all measured in one process so ratios
+compare like with like. The floor is the same per-period arithmetic (the same kernels) in one bare
+compiled loop: no SimPy, no stretches, no recording. Start-up and memory are measured in fresh
+processes, so they are not mixed with this process's state.
 """
 
 from __future__ import annotations
 
+import os
 import statistics
 import subprocess
 import sys
 import tempfile
+import time
 from dataclasses import dataclass
 
-from relaysim.engine.run import simulate
+import numpy as np
+
+from relaysim import registry
+from relaysim.engine.run import make_context, simulate
+from relaysim.engine.world import World
 from relaysim.scenario import find_scenario, load_scenario
 
 BUILTIN = ("fixed", "capf", "capf-game")
@@ -23,48 +31,104 @@ BUILTIN = ("fixed", "capf", "capf-game")
 @dataclass(frozen=True, slots=True)
 class Timing:
     strategy: str
+    mode: str
     periods: int
-    us_per_period: list[float]
+    ns_per_period: list[float]
 
     @property
-    def median_us(self) -> float:
-        return statistics.median(self.us_per_period)
+    def median_ns(self) -> float:
+        return statistics.median(self.ns_per_period)
 
 
-def time_strategies(
-    scenario: str, strategies: tuple[str, ...], periods: int, repeat: int, every: int, progress=None
-) -> list[Timing]:
-    """Median microseconds per control period of each strategy (recording every ``every``)."""
-    overrides = [f"duration.control_periods={periods}", f"record.every_periods={every}"]
-    s = load_scenario(find_scenario(scenario), overrides)
+def time_runs(
+    scenario: str, strategy: str, mode: str, periods: int, repeat: int, every: int, progress=None
+) -> Timing:
+    """Median nanoseconds per control period of whole runs (recording every ``every``)."""
+    s = load_scenario(
+        find_scenario(scenario), [f"duration.control_periods={periods}", f"record.every_periods={every}"]
+    )
     warm = load_scenario(find_scenario(scenario), ["duration.control_periods=5000"])
-    out = []
+    samples = []
     with tempfile.TemporaryDirectory() as tmp:
-        for name in strategies:
-            simulate(warm, strategy=name, out_dir=tmp)
-            samples = []
-            for _ in range(repeat):
-                r = simulate(s, strategy=name, out_dir=tmp)
-                samples.append(r.wall_s / r.periods * 1e6)
-                if progress is not None:
-                    progress()
-            out.append(Timing(name, periods, samples))
-    return out
+        simulate(warm, strategy=strategy, mode=mode, out_dir=tmp)
+        for _ in range(repeat):
+            r = simulate(s, strategy=strategy, mode=mode, out_dir=tmp)
+            samples.append(r.wall_s / r.periods * 1e9)
+            if progress is not None:
+                progress()
+    return Timing(strategy, mode, periods, samples)
+
+
+def time_floor(scenario: str, strategy: str, periods: int, repeat: int) -> Timing:
+    """Median nanoseconds per period of the bare compiled loop (positions and fading drawn
+    beforehand, perfect CSI, no recording)."""
+    from relaysim.engine.fused import loop_module
+
+    s = load_scenario(find_scenario(scenario))
+    world = World(s)
+    world.fill_block(0, periods)
+    start = world.relay.copy()
+    samples = []
+    for _ in range(repeat + 1):
+        world.relay[:] = start
+        strat = registry.create(strategy, s.params_for(strategy))
+        strat.reset(make_context(s, world))
+        fused = strat.fused()
+        floor = loop_module(fused.kernel).floor_loop
+        turn = s.relay.max_turn_rate_rad_s
+        args = (
+            periods,
+            world.relay,
+            world.node_xy_block,
+            world.fade_block,
+            world.dz2,
+            world.chan_params,
+            world.links,
+            world.node_rep,
+            world.table,
+            np.ones(world.n_links, dtype=np.bool_),
+            fused.params,
+            fused.info.array,
+            np.inf if turn is None else turn * s.control_period_s,
+            s.relay.speed_mps * s.control_period_s,
+            s.channel.range_m,
+            world.dt_us,
+        )
+        started = time.perf_counter()
+        floor(*args)
+        samples.append((time.perf_counter() - started) / periods * 1e9)
+    return Timing(strategy, "floor", periods, samples[1:])  # the first call compiles
 
 
 _CHILD = """
-import resource, sys
+import resource, sys, time
+started = time.perf_counter()
 from relaysim.engine.run import simulate
 from relaysim.scenario import find_scenario, load_scenario
 s = load_scenario(find_scenario(sys.argv[1]), ["duration.control_periods=" + sys.argv[3]])
-simulate(s, strategy=sys.argv[2], out_dir=sys.argv[4])
-print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)
+r = simulate(s, strategy=sys.argv[2], mode=sys.argv[5], out_dir=sys.argv[4])
+print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, time.perf_counter() - started, r.wall_s)
 """
 
 
-def peak_rss_mb(scenario: str, strategy: str, periods: int) -> float:
-    """Peak resident memory (MB) of a fresh process running ``periods`` periods."""
+def child_run(
+    scenario: str, strategy: str, periods: int, mode: str = "auto", cache_dir: str | None = None
+) -> tuple[float, float, float]:
+    """(peak RSS in MB, process wall s, run wall s) of a fresh process running ``periods``."""
+    env = dict(os.environ)
+    if cache_dir is not None:
+        env["NUMBA_CACHE_DIR"] = cache_dir
     with tempfile.TemporaryDirectory() as tmp:
-        cmd = [sys.executable, "-c", _CHILD, scenario, strategy, str(periods), tmp]
-        done = subprocess.run(cmd, check=True, capture_output=True, text=True)
-    return int(done.stdout.split()[-1]) / 1024.0  # ru_maxrss is in KiB on Linux
+        cmd = [sys.executable, "-c", _CHILD, scenario, strategy, str(periods), tmp, mode]
+        done = subprocess.run(cmd, check=True, capture_output=True, text=True, env=env)
+    rss_kib, total, wall = done.stdout.split()[-3:]
+    return int(rss_kib) / 1024.0, float(total), float(wall)  # ru_maxrss is in KiB on Linux
+
+
+def start_times(scenario: str, strategy: str) -> tuple[float, float]:
+    """(cold, warm) wall seconds of a fresh process running 1000 periods: with an empty numba
+    cache (everything compiles) and with the cache that run left."""
+    with tempfile.TemporaryDirectory() as cache:
+        cold = child_run(scenario, strategy, 1000, "auto", cache)[1]
+        warm = child_run(scenario, strategy, 1000, "auto", cache)[1]
+    return cold, warm

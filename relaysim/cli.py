@@ -171,14 +171,14 @@ def strategies():
     default=200_000,
     show_default=True,
     type=click.IntRange(min=1000),
-    help="Control periods per timed run.",
+    help="Control periods per timed event-mode run (fused and floor runs take 10x).",
 )
 @click.option(
     "--repeat",
     default=3,
     show_default=True,
     type=click.IntRange(min=1),
-    help="Timed runs per strategy (the median is reported).",
+    help="Timed runs per strategy and mode (the median is reported).",
 )
 @click.option(
     "--every",
@@ -187,52 +187,88 @@ def strategies():
     type=click.IntRange(min=1),
     help="record.every_periods for the timed runs.",
 )
+@click.option("--full", is_flag=True, help="Also time one full-length fused capf run (with Parquet).")
+@click.option("--startup", is_flag=True, help="Also time cold (empty cache) and warm start.")
 @click.option(
     "--memory",
     "memory_periods",
     type=click.IntRange(min=1000),
     default=None,
     metavar="PERIODS",
-    help="Also measure peak RSS of a fresh process running this "
-    "many periods, and a third of it (flat memory check).",
+    help="Also measure peak RSS of a fresh process running this many "
+    "periods, and a third of it (flat memory check).",
 )
-def bench(scenario, names, periods, repeat, every, memory_periods):
-    """Time the control loop: microseconds per control period for each strategy.
+def bench(scenario, names, periods, repeat, every, full, startup, memory_periods):
+    """Time the control loop: ns per control period, event and fused mode, and the floor.
 
     A benchmark, not a test: results depend on the machine. Quote medians.
     """
-    from relaysim.bench import peak_rss_mb, time_strategies
+    from relaysim import registry
+    from relaysim.bench import child_run, start_times, time_floor, time_runs
 
     chosen = tuple(n.strip() for n in names.split(",") if n.strip())
+    rows = []
     with Progress(
         TextColumn("timing"), BarColumn(), MofNCompleteColumn(), console=err, transient=True
     ) as bar:
-        task = bar.add_task("", total=len(chosen) * repeat)
-        timings = time_strategies(
-            scenario, chosen, periods, repeat, every, progress=lambda: bar.advance(task)
-        )
+        task = bar.add_task("", total=len(chosen) * repeat * 2)
+        for name in chosen:
+            event = time_runs(scenario, name, "event", periods, repeat, every, lambda: bar.advance(task))
+            fusable = callable(getattr(registry.load(name), "fused", None))
+            fused = floor = None
+            if fusable:
+                fused = time_runs(
+                    scenario, name, "fused", 10 * periods, repeat, every, lambda: bar.advance(task)
+                )
+                floor = time_floor(scenario, name, 10 * periods, repeat)
+            rows.append((name, event, fused, floor))
     t = Table(
-        title=f"relaysim bench: {scenario}, event mode, {periods:,} periods, "
-        f"record every {every}, median of {repeat}"
+        title=f"relaysim bench: {scenario}, record every {every}, median of {repeat} "
+        f"({periods:,} periods event, {10 * periods:,} fused and floor)"
     )
-    for col in ("strategy", "µs / period (median)", "min", "max", "periods / s"):
+    for col in (
+        "strategy",
+        "event ns/period",
+        "fused ns/period",
+        "floor ns/period",
+        "fused / floor",
+        "event / fused",
+    ):
         t.add_column(col, justify="right")
-    for tm in timings:
+    for name, event, fused, floor in rows:
+        if fused is None:
+            t.add_row(name, f"{event.median_ns:,.0f}", "-", "-", "-", "-")
+            continue
         t.add_row(
-            tm.strategy,
-            f"{tm.median_us:.2f}",
-            f"{min(tm.us_per_period):.2f}",
-            f"{max(tm.us_per_period):.2f}",
-            f"{1e6 / tm.median_us:,.0f}",
+            name,
+            f"{event.median_ns:,.0f}",
+            f"{fused.median_ns:,.0f}",
+            f"{floor.median_ns:,.0f}",
+            f"{fused.median_ns / floor.median_ns:.2f}x",
+            f"{event.median_ns / fused.median_ns:.1f}x",
         )
     out.print(t)
-    if memory_periods:
-        strategy = "capf" if "capf" in chosen else chosen[0]
-        third = max(1000, memory_periods // 3)
-        small = peak_rss_mb(scenario, strategy, third)
-        big = peak_rss_mb(scenario, strategy, memory_periods)
+    if full:
+        from relaysim.scenario import find_scenario, load_scenario
+
+        n = load_scenario(find_scenario(scenario)).duration.control_periods
+        _, total, wall = child_run(scenario, "capf", n, "fused")
         out.print(
-            f"peak RSS, {strategy}: {small:.0f} MB at {third:,} periods, "
+            f"full {scenario} capf run, fused, {n:,} periods with Parquet: {wall:.2f} s "
+            f"(process {total:.2f} s with imports, warm cache)"
+        )
+    if startup:
+        cold, warm = start_times(scenario, "capf")
+        out.print(
+            f"start-up, fresh process, 1,000 periods capf: cold cache {cold:.1f} s "
+            f"(compiles), warm cache {warm:.1f} s"
+        )
+    if memory_periods:
+        third = max(1000, memory_periods // 3)
+        small = child_run(scenario, "capf", third)[0]
+        big = child_run(scenario, "capf", memory_periods)[0]
+        out.print(
+            f"peak RSS, capf (auto mode): {small:.0f} MB at {third:,} periods, "
             f"{big:.0f} MB at {memory_periods:,} periods"
         )
 

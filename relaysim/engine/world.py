@@ -19,7 +19,7 @@ from relaysim.scenario import Scenario
 #: SeedSequence spawn keys: one independent stream per component and link (never reordered).
 STREAM_FADING, STREAM_CSI_ERROR, STREAM_CSI_LOSS, STREAM_STRATEGY = 1, 2, 3, 4
 
-BLOCK_PERIODS = 4096
+BLOCK_PERIODS = 16384
 
 
 def stream(seed: int, component: int, link: int = 0) -> np.random.Generator:
