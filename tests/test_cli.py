@@ -76,7 +76,8 @@ def test_bench_small():
         ],
     )
     assert result.exit_code == 0, result.output
-    assert "µs / period" in result.output and "capf" in result.output
+    for text in ("event", "fused", "floor", "capf", "fixed"):
+        assert text in result.output
 
 
 def write(tmp_path, text, name="s.yaml"):

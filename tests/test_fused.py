@@ -15,8 +15,11 @@ CSI = {
     "perfect": [],
     "latency": ["csi.latency_s=0.05"],
     "loss+error": ["csi.loss_probability=0.3", "csi.error_db=2"],
-    "latency+error, no turn limit": ["csi.latency_s=0.035", "csi.error_db=1",
-                                     "relay.max_turn_rate_deg_s=null"],
+    "latency+error, no turn limit": [
+        "csi.latency_s=0.035",
+        "csi.error_db=1",
+        "relay.max_turn_rate_deg_s=null",
+    ],
     "slow csi + latency between ticks": ["csi.period_s=0.03", "csi.latency_s=0.015"],
 }
 CASES = [("paper-s2", st, name) for st in ("fixed", "capf", "capf-game") for name in CSI] + [
@@ -25,8 +28,10 @@ CASES = [("paper-s2", st, name) for st in ("fixed", "capf", "capf-game") for nam
 
 
 def both_modes(tmp_path, scenario, strategy, overrides):
-    s = load_scenario(find_scenario(scenario), ["duration.control_periods=6000", "record.every_periods=7",
-                                                 "record.chunk_rows=64", *overrides])
+    s = load_scenario(
+        find_scenario(scenario),
+        ["duration.control_periods=6000", "record.every_periods=7", "record.chunk_rows=64", *overrides],
+    )
     out = {}
     for mode in ("event", "fused"):
         r = simulate(s, strategy=strategy, mode=mode, out_dir=tmp_path / mode)
