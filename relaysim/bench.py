@@ -25,8 +25,6 @@ from relaysim.engine.run import make_context, simulate
 from relaysim.engine.world import World
 from relaysim.scenario import find_scenario, load_scenario
 
-BUILTIN = ("fixed", "capf", "capf-game")
-
 
 @dataclass(frozen=True, slots=True)
 class Timing:

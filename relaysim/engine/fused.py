@@ -28,9 +28,8 @@ import numpy as np
 from simpy import Environment
 
 from relaysim.engine.kernels import LINK_COLUMNS, TRACE_BASE
-from relaysim.engine.processes import CONTROL, CSI, DELIVERY, US, At, us
+from relaysim.engine.processes import CONTROL, CSI, US, At, deliver_later, invalid_heading, us
 from relaysim.engine.world import World
-from relaysim.errors import StrategyRuntimeError
 from relaysim.strategy import FusedDecide
 
 #: Integer and float state shared between the driver and the loop (indices below).
@@ -269,23 +268,11 @@ def fused_control(
         if si[I_ROWS]:
             recorder.append(trace_out[: si[I_ROWS]], links_out[: si[I_ROWS]], keys)
         if si[I_STATUS]:
-            raise StrategyRuntimeError(
-                strategy_name,
-                k_stop,
-                f"decided an invalid heading ({sf[F_FAIL_DX]}, {sf[F_FAIL_DY]}); it must be finite "
-                "and non-zero",
-            )
+            raise invalid_heading(strategy_name, k_stop, float(sf[F_FAIL_DX]), float(sf[F_FAIL_DY]))
         for m in range(int(si[I_MEASURED])):
             t_us = int(meas_tick[m]) * dt_us
-            ev = At(env, t_us + latency_us - now, DELIVERY)
-            ev._value = (
-                t_us / US,
-                meas_csi[m].copy(),
-                meas_d[m].copy(),
-                meas_xy[m].copy(),
-                meas_recv[m].copy(),
-            )
-            ev.callbacks.append(arrive)
+            report = (t_us / US, meas_csi[m].copy(), meas_d[m].copy(), meas_xy[m].copy(), meas_recv[m].copy())
+            deliver_later(env, t_us + latency_us - now, report, arrive)
             pending.append(t_us + latency_us)
         k, skip_csi = k_stop, csi_at_end
         yield At(env, k * dt_us - now, CONTROL if csi_at_end else CSI)

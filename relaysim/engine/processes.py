@@ -65,6 +65,19 @@ class At(Event):
         env.schedule(self, phase, delay)  # type: ignore[arg-type]  # any int orders the heap
 
 
+def deliver_later(env: Environment, delay_us: int, report: tuple, arrive) -> None:
+    """Schedule a CSI report's arrival at the relay as a SimPy event in the delivery phase."""
+    ev = At(env, delay_us, DELIVERY)
+    ev._value = report
+    ev.callbacks.append(arrive)
+
+
+def invalid_heading(strategy_name: str, tick: int, dx: float, dy: float) -> StrategyRuntimeError:
+    return StrategyRuntimeError(
+        strategy_name, tick, f"decided an invalid heading ({dx}, {dy}); it must be finite and non-zero"
+    )
+
+
 def motion(env: Environment, world: World, periods: int, dt_us: int, progress: Callable[[int], None] | None):
     yield At(env, 0, MOTION)
     k = 0
@@ -139,9 +152,7 @@ def csi_feedback(env: Environment, world: World, period_us: int, dt_us: int, end
         if latency_us == 0:
             world.deliver(now_s, csi, d, xy, received)
         else:
-            ev = At(env, latency_us, DELIVERY)
-            ev._value = (now_s, csi.copy(), d.copy(), xy.copy(), received)
-            ev.callbacks.append(arrive)
+            deliver_later(env, latency_us, (now_s, csi.copy(), d.copy(), xy.copy(), received.copy()), arrive)
         yield At(env, period_us, CSI)
 
 
@@ -210,11 +221,7 @@ def control(
                 except Exception as exc:  # noqa: BLE001 - any plugin failure stops the run
                     raise StrategyRuntimeError(strategy_name, k, f"{type(exc).__name__}: {exc}") from exc
                 if not (isfinite(dx) and isfinite(dy)) or (dx == 0.0 and dy == 0.0):
-                    raise StrategyRuntimeError(
-                        strategy_name,
-                        k,
-                        f"decided an invalid heading ({dx}, {dy}); it must be finite and non-zero",
-                    )
+                    raise invalid_heading(strategy_name, k, dx, dy)
                 if first:
                     on_first_decision(tuple(decision.info))
                     first = False
