@@ -103,6 +103,9 @@ import resource, sys, time
 started = time.perf_counter()
 from relaysim.engine.run import simulate
 from relaysim.scenario import find_scenario, load_scenario
+if sys.argv[6] == "warm":  # load every kernel first, as the in-process timings do
+    w = load_scenario(find_scenario(sys.argv[1]), ["duration.control_periods=2000"])
+    simulate(w, strategy=sys.argv[2], mode=sys.argv[5], out_dir=sys.argv[4])
 s = load_scenario(find_scenario(sys.argv[1]), ["duration.control_periods=" + sys.argv[3]])
 r = simulate(s, strategy=sys.argv[2], mode=sys.argv[5], out_dir=sys.argv[4])
 print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, time.perf_counter() - started, r.wall_s)
@@ -110,14 +113,30 @@ print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, time.perf_counter() - 
 
 
 def child_run(
-    scenario: str, strategy: str, periods: int, mode: str = "auto", cache_dir: str | None = None
+    scenario: str,
+    strategy: str,
+    periods: int,
+    mode: str = "auto",
+    cache_dir: str | None = None,
+    warm_up: bool = False,
 ) -> tuple[float, float, float]:
-    """(peak RSS in MB, process wall s, run wall s) of a fresh process running ``periods``."""
+    """(peak RSS in MB, process wall s, run wall s) of a fresh process running ``periods``
+    (after a 2000-period warm-up run that loads every kernel, if ``warm_up``)."""
     env = dict(os.environ)
     if cache_dir is not None:
         env["NUMBA_CACHE_DIR"] = cache_dir
     with tempfile.TemporaryDirectory() as tmp:
-        cmd = [sys.executable, "-c", _CHILD, scenario, strategy, str(periods), tmp, mode]
+        cmd = [
+            sys.executable,
+            "-c",
+            _CHILD,
+            scenario,
+            strategy,
+            str(periods),
+            tmp,
+            mode,
+            "warm" if warm_up else "cold",
+        ]
         done = subprocess.run(cmd, check=True, capture_output=True, text=True, env=env)
     rss_kib, total, wall = done.stdout.split()[-3:]
     return int(rss_kib) / 1024.0, float(total), float(wall)  # ru_maxrss is in KiB on Linux

@@ -252,10 +252,12 @@ def bench(scenario, names, periods, repeat, every, full, startup, memory_periods
         from relaysim.scenario import find_scenario, load_scenario
 
         n = load_scenario(find_scenario(scenario)).duration.control_periods
-        _, total, wall = child_run(scenario, "capf", n, "fused")
+        wall = child_run(scenario, "capf", n, "fused", warm_up=True)[2]
+        _, total, first = child_run(scenario, "capf", n, "fused")
         out.print(
-            f"full {scenario} capf run, fused, {n:,} periods with Parquet: {wall:.2f} s "
-            f"(process {total:.2f} s with imports, warm cache)"
+            f"full {scenario} capf run, fused, {n:,} periods with Parquet: {wall:.2f} s after a "
+            f"warm-up run; {first:.2f} s as a fresh process's first run (numba loads its cached "
+            f"machine code), {total:.2f} s for that whole process with imports"
         )
     if startup:
         cold, warm = start_times(scenario, "capf")
