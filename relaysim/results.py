@@ -12,6 +12,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import pandas as pd
+import pyarrow as pa
 import pyarrow.dataset as ds
 
 from relaysim.errors import ResultsError
@@ -41,6 +42,10 @@ def read_table(path: str | Path, table: str, filter=None, columns: list[str] | N
     if not folder.is_dir():
         return pd.DataFrame()
     dataset = ds.dataset(folder, format="parquet", partitioning="hive")
+    # Strategies record different info columns: read with the union of every file's columns
+    # (a plain dataset would take the first file's and drop the others').
+    schema = pa.unify_schemas([dataset.schema, *(f.physical_schema for f in dataset.get_fragments())])
+    dataset = ds.dataset(folder, schema=schema, format="parquet", partitioning="hive")
     return dataset.to_table(filter=filter, columns=columns).to_pandas()
 
 

@@ -1,0 +1,115 @@
+"""Shared pieces of the model-based planners (PSO, Tabu, RUSA, IA): the objective and the flight.
+
+Every planner, each ``replan_every_periods`` control periods, searches candidate relay positions
+``q`` for the objective
+
+    psi(q) = sum_i w_i C(h_i(q)) + eps * sum_i log2(1 + h_i(q))
+
+with ``h_i(q)`` the channel model's predicted CSI (``ctx.channel.mean_csi``, no fading) for the
+latest reported node positions, ``C`` the rate table (0 beyond range D) and a small continuous
+tie-breaker, because psi itself is piecewise constant. The search region is the disk the relay
+can reach within ``horizon_s`` at cruise speed. Between decisions the relay flies towards the
+chosen target; the engine applies the same turn-rate limit as for CAPF. Each decision records the
+number of objective evaluations and its wall time.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import ClassVar
+
+import numpy as np
+
+from relaysim.strategy import Decision, InfoBuffer, Observation, StrategyContext
+
+INFO_KEYS = ("target_x_m", "target_y_m", "evals", "decision_s", "objective")
+
+
+class Objective:
+    """psi(q) for a batch of candidate positions, counting evaluations."""
+
+    def __init__(self, ctx: StrategyContext, node_xy: np.ndarray, weights: np.ndarray, eps: float) -> None:
+        self.channel = ctx.channel
+        self.table = ctx.rate_table
+        self.node_xy = np.array(node_xy, dtype=np.float64)
+        self.weights = np.asarray(weights, dtype=np.float64)
+        self.eps = eps
+        self.evals = 0
+
+    def __call__(self, q: np.ndarray) -> np.ndarray:
+        q = np.atleast_2d(q)
+        d = self.channel.distances(q, self.node_xy)  # (m, n+1)
+        h = self.channel.snr_mean(d)
+        rates = self.table.rate(h) * (d <= self.channel.range_m)
+        self.evals += len(q)
+        return (rates * self.weights).sum(axis=1) + self.eps * np.log2(1.0 + h).sum(axis=1)
+
+
+def clip_to_disk(q: np.ndarray, center: np.ndarray, radius: float) -> np.ndarray:
+    """Project points onto the disk of ``radius`` about ``center``."""
+    rel = q - center
+    r = np.hypot(rel[..., 0], rel[..., 1])
+    scale = np.where(r > radius, radius / np.maximum(r, 1e-300), 1.0)
+    return center + rel * scale[..., None]
+
+
+class ModelBasedPlanner:
+    """Base of the built-in model-based planners: replan cadence, timing, flight to the target.
+
+    Subclasses implement ``search(objective, center, radius, rng) -> target`` (and may use
+    ``self.ctx``); the objective counts its own evaluations.
+    """
+
+    name: ClassVar[str] = "planner"
+
+    def __init__(self, replan_every_periods: int = 100, horizon_s: float = 6000.0, eps: float = 1e-3) -> None:
+        if not (isinstance(replan_every_periods, int) and replan_every_periods >= 1):
+            raise ValueError(f"replan_every_periods must be a whole number >= 1, got {replan_every_periods}")
+        if not (horizon_s > 0 and math.isfinite(horizon_s)):
+            raise ValueError(f"horizon_s must be a positive number, got {horizon_s}")
+        if not (eps >= 0 and math.isfinite(eps)):
+            raise ValueError(f"eps must be a non-negative number, got {eps}")
+        self.replan_every_periods = replan_every_periods
+        self.horizon_s = float(horizon_s)
+        self.eps = float(eps)
+        self._info = InfoBuffer(INFO_KEYS)
+
+    def reset(self, ctx: StrategyContext) -> None:
+        self.ctx = ctx
+        self.rng = ctx.rng
+        self.radius_m = ctx.relay_speed_mps * self.horizon_s
+        self._info = InfoBuffer(INFO_KEYS)
+        self._target: np.ndarray | None = None
+        self._last_plan = -(10**18)
+
+    def plan(self, obs: Observation) -> tuple[np.ndarray, int, float]:
+        """(target, objective evaluations, objective at target) for this observation."""
+        objective = Objective(self.ctx, obs.node_xy, self.ctx.weights, self.eps)
+        center = np.array(obs.relay_xy, dtype=np.float64)
+        target = np.asarray(self.search(objective, center, self.radius_m, obs), dtype=np.float64)
+        evals = objective.evals
+        value = float(objective(target)[0])
+        return target, evals, value
+
+    def search(self, objective: Objective, center: np.ndarray, radius: float, obs: Observation):
+        raise NotImplementedError
+
+    def decide(self, obs: Observation) -> Decision:
+        info = self._info.array
+        if self._target is None or obs.tick - self._last_plan >= self.replan_every_periods:
+            started = time.perf_counter()
+            self._target, evals, value = self.plan(obs)
+            info[2], info[3], info[4] = evals, time.perf_counter() - started, value
+            info[0], info[1] = self._target
+            self._last_plan = obs.tick
+        return Decision(heading_to(self._target, obs.relay_xy, obs.heading), self._info)
+
+
+def heading_to(target: np.ndarray, relay_xy: np.ndarray, heading: np.ndarray) -> tuple[float, float]:
+    """Direction from the relay to ``target``; the current heading once it is (almost) there."""
+    dx = float(target[0] - relay_xy[0])
+    dy = float(target[1] - relay_xy[1])
+    if dx * dx + dy * dy < 1.0:
+        return float(heading[0]), float(heading[1])
+    return dx, dy
