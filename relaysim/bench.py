@@ -149,3 +149,68 @@ def start_times(scenario: str, strategy: str) -> tuple[float, float]:
         cold = child_run(scenario, strategy, 1000, "auto", cache)[1]
         warm = child_run(scenario, strategy, 1000, "auto", cache)[1]
     return cold, warm
+
+
+def complexity_scenario(n: int, seed: int = 0):
+    """A generated scenario with ``n`` mission UAVs on circles 320-420 km from the GS."""
+    from relaysim.scenario import scenario_from_dict
+
+    rng = np.random.default_rng(seed)
+    uavs = []
+    for i in range(n):
+        r, a = rng.uniform(340_000, 400_000), rng.uniform(-0.6, 0.6)
+        uavs.append(
+            {
+                "id": f"m{i + 1}",
+                "altitude_m": float(rng.uniform(3000, 9000)),
+                "path": {
+                    "kind": "circle",
+                    "center_xy_m": [r * np.cos(a), r * np.sin(a)],
+                    "radius_m": float(rng.uniform(10_000, 20_000)),
+                    "speed_mps": float(rng.uniform(60, 100)),
+                    "clockwise": bool(rng.random() < 0.5),
+                    "start_phase": float(rng.random()),
+                },
+            }
+        )
+    return scenario_from_dict(
+        {
+            "name": f"complexity-n{n}",
+            "seed": seed,
+            "duration": {"control_periods": 1000},
+            "relay": {"start_xy_m": [150_000.0, 0.0]},
+            "mission_uavs": uavs,
+        }
+    )
+
+
+def time_decisions(strategy: str, n: int, decisions: int) -> tuple[float, float]:
+    """(median wall seconds, median objective evaluations) per decision of ``strategy`` with
+    ``n`` mission UAVs. Planners are built with ``replan_every_periods=1`` so every call decides;
+    evaluations are NaN for strategies that do not report them."""
+    from relaysim.testing import observations_for
+
+    s = complexity_scenario(n)
+    factory = registry.load(strategy)
+    try:
+        strat = factory(replan_every_periods=1)
+    except (TypeError, ValueError):  # not a periodic planner: it decides every call anyway
+        strat = factory()
+    obs = observations_for(s, decisions + 1, seed=n)
+    world = World(s)
+    strat.reset(make_context(s, world))
+    strat.decide(obs[0])  # compiles or loads kernels
+    times, evals = [], []
+    for o in obs[1:]:
+        started = time.perf_counter()
+        d = strat.decide(o)
+        times.append(time.perf_counter() - started)
+        evals.append(float(d.info["evals"]) if "evals" in d.info else np.nan)
+    return statistics.median(times), float(np.median(evals))
+
+
+def slope(ns, values) -> float:
+    """Fitted log-log slope of ``values`` against ``ns`` (the empirical complexity exponent)."""
+    x, y = np.log(np.asarray(ns, dtype=float)), np.log(np.asarray(values, dtype=float))
+    ok = np.isfinite(y)
+    return float(np.polyfit(x[ok], y[ok], 1)[0]) if ok.sum() >= 2 else float("nan")

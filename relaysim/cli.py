@@ -9,6 +9,7 @@ from __future__ import annotations
 import json
 import sys
 import time
+from pathlib import Path
 
 import click
 import yaml
@@ -190,6 +191,23 @@ def strategies():
 @click.option("--full", is_flag=True, help="Also time one full-length fused capf run (with Parquet).")
 @click.option("--startup", is_flag=True, help="Also time cold (empty cache) and warm start.")
 @click.option(
+    "--complexity",
+    is_flag=True,
+    help="Instead: wall time and objective evaluations per decision against the number of mission "
+    "UAVs, for every installed strategy (writes Parquet, and a PNG with matplotlib).",
+)
+@click.option(
+    "--ns", default="1,2,4,8,16,32,64", show_default=True, help="Mission-UAV counts for --complexity."
+)
+@click.option(
+    "--decisions",
+    default=15,
+    show_default=True,
+    type=click.IntRange(min=1),
+    help="Timed decisions per strategy and n for --complexity (the median is reported).",
+)
+@click.option("--out", "out_dir", default="results", show_default=True, help="Where --complexity writes.")
+@click.option(
     "--memory",
     "memory_periods",
     type=click.IntRange(min=1000),
@@ -198,7 +216,9 @@ def strategies():
     help="Also measure peak RSS of a fresh process running this many "
     "periods, and a third of it (flat memory check).",
 )
-def bench(scenario, names, periods, repeat, every, full, startup, memory_periods):
+def bench(
+    scenario, names, periods, repeat, every, full, startup, complexity, ns, decisions, out_dir, memory_periods
+):
     """Time the control loop: ns per control period, event and fused mode, and the floor.
 
     A benchmark, not a test: results depend on the machine. Quote medians.
@@ -206,6 +226,9 @@ def bench(scenario, names, periods, repeat, every, full, startup, memory_periods
     from relaysim import registry
     from relaysim.bench import child_run, start_times, time_floor, time_runs
 
+    if complexity:
+        _complexity(tuple(int(x) for x in ns.split(",")), decisions, out_dir)
+        return
     chosen = tuple(n.strip() for n in names.split(",") if n.strip())
     rows = []
     with Progress(
@@ -273,6 +296,81 @@ def bench(scenario, names, periods, repeat, every, full, startup, memory_periods
             f"peak RSS, capf (auto mode): {small:.0f} MB at {third:,} periods, "
             f"{big:.0f} MB at {memory_periods:,} periods"
         )
+
+
+def _complexity(ns: tuple[int, ...], decisions: int, out_dir: str) -> None:
+    import numpy as np
+    import pandas as pd
+
+    from relaysim import registry
+    from relaysim.bench import slope, time_decisions
+    from relaysim.errors import ResultsError
+
+    rows = []
+    names = registry.available()
+    with Progress(
+        TextColumn("complexity"), BarColumn(), MofNCompleteColumn(), console=err, transient=True
+    ) as bar:
+        task = bar.add_task("", total=len(names) * len(ns))
+        for name in names:
+            for n in ns:
+                wall, evals = time_decisions(name, n, decisions)
+                rows.append({"strategy": name, "n_mission_uavs": n, "decision_s": wall, "evals": evals})
+                bar.advance(task)
+    df = pd.DataFrame(rows)
+    t = Table(title=f"relaysim bench --complexity: median per decision over {decisions} decisions")
+    t.add_column("strategy")
+    for n in ns:
+        t.add_column(f"n={n}", justify="right")
+    t.add_column("slope (time)", justify="right")
+    t.add_column("slope (evals)", justify="right")
+    for name, g in df.groupby("strategy", sort=False):
+        g = g.sort_values("n_mission_uavs")
+        cells = [
+            f"{w * 1e6:,.0f} µs" + ("" if np.isnan(e) else f" / {e:,.0f}")
+            for w, e in zip(g.decision_s, g.evals, strict=True)
+        ]
+        t.add_row(
+            name,
+            *cells,
+            f"{slope(g.n_mission_uavs, g.decision_s):.2f}",
+            f"{slope(g.n_mission_uavs, g.evals):.2f}",
+        )
+    out.print(t)
+    out.print(
+        "cells: wall time / objective evaluations per decision; slope: fitted log-log slope "
+        "against n (1 = O(n), 2 = O(n^2))"
+    )
+    folder = Path(out_dir) / "complexity"
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        df.to_parquet(folder / "complexity.parquet", index=False)
+    except OSError as exc:
+        raise ResultsError(f"cannot write {folder}: {exc}") from None
+    out.print(f"written: {folder / 'complexity.parquet'}", soft_wrap=True)
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        out.print("no PNG: matplotlib is not installed (pip install -e '.[report]')")
+        return
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4))
+    for name, g in df.groupby("strategy", sort=False):
+        g = g.sort_values("n_mission_uavs")
+        axes[0].loglog(g.n_mission_uavs, g.decision_s * 1e6, marker="o", label=name)
+        if g.evals.notna().any():
+            axes[1].loglog(g.n_mission_uavs, g.evals, marker="o", label=name)
+    axes[0].set(xlabel="mission UAVs n", ylabel="wall time per decision (µs)", title="decision time")
+    axes[1].set(xlabel="mission UAVs n", ylabel="objective evaluations", title="evaluations per decision")
+    for ax in axes:
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(folder / "complexity.png", dpi=120)
+    plt.close(fig)
+    out.print(f"written: {folder / 'complexity.png'}", soft_wrap=True)
 
 
 @cli.command()

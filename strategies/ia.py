@@ -43,7 +43,7 @@ class Ia(ModelBasedPlanner):
 
     def reset(self, ctx) -> None:
         super().reset(ctx)
-        self._plan: np.ndarray | None = None
+        self.trajectory: np.ndarray | None = None  # the latest plan, (waypoints, 2)
         self._prev: tuple[np.ndarray, np.ndarray] | None = None
 
     def _predict(self, obs) -> np.ndarray:
@@ -87,11 +87,11 @@ class Ia(ModelBasedPlanner):
     def search(self, objective: Objective, center: np.ndarray, radius: float, obs) -> np.ndarray:
         step = self.ctx.relay_speed_mps * self.waypoint_dt_s
         nodes = self._predict(obs)
-        if self._plan is None:
+        if self.trajectory is None:
             heading = np.asarray(obs.heading, dtype=np.float64)
             q = center + step * np.arange(1, self.waypoints + 1)[:, None] * heading
         else:
-            q = np.vstack([self._plan[1:], self._plan[-1:]])
+            q = np.vstack([self.trajectory[1:], self.trajectory[-1:]])
         q = self._project(q, center, step)
         value, grad = self._surrogate(q, nodes, objective)
         lr = step
@@ -108,5 +108,5 @@ class Ia(ModelBasedPlanner):
                 lr /= 2.0
                 if lr < 1e-3:
                     break
-        self._plan = q
+        self.trajectory = q
         return q[0]
