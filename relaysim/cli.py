@@ -299,7 +299,6 @@ def bench(
 
 
 def _complexity(ns: tuple[int, ...], decisions: int, out_dir: str) -> None:
-    import numpy as np
     import pandas as pd
 
     from relaysim import registry
@@ -318,29 +317,22 @@ def _complexity(ns: tuple[int, ...], decisions: int, out_dir: str) -> None:
                 rows.append({"strategy": name, "n_mission_uavs": n, "decision_s": wall, "evals": evals})
                 bar.advance(task)
     df = pd.DataFrame(rows)
-    t = Table(title=f"relaysim bench --complexity: median per decision over {decisions} decisions")
-    t.add_column("strategy")
-    for n in ns:
-        t.add_column(f"n={n}", justify="right")
-    t.add_column("slope (time)", justify="right")
-    t.add_column("slope (evals)", justify="right")
-    for name, g in df.groupby("strategy", sort=False):
-        g = g.sort_values("n_mission_uavs")
-        cells = [
-            f"{w * 1e6:,.0f} µs" + ("" if np.isnan(e) else f" / {e:,.0f}")
-            for w, e in zip(g.decision_s, g.evals, strict=True)
-        ]
-        t.add_row(
-            name,
-            *cells,
-            f"{slope(g.n_mission_uavs, g.decision_s):.2f}",
-            f"{slope(g.n_mission_uavs, g.evals):.2f}",
-        )
-    out.print(t)
-    out.print(
-        "cells: wall time / objective evaluations per decision; slope: fitted log-log slope "
-        "against n (1 = O(n), 2 = O(n^2))"
-    )
+    for column, title, fmt in (
+        ("decision_s", "wall time per decision (µs)", lambda v: f"{v * 1e6:,.0f}"),
+        ("evals", "objective evaluations per decision", lambda v: f"{v:,.0f}"),
+    ):
+        t = Table(title=f"relaysim bench --complexity: {title}, median of {decisions}")
+        t.add_column("strategy")
+        for n in ns:
+            t.add_column(f"n={n}", justify="right")
+        t.add_column("slope", justify="right")
+        for name, g in df.groupby("strategy", sort=False):
+            g = g.sort_values("n_mission_uavs")
+            if g[column].isna().all():
+                continue
+            t.add_row(name, *(fmt(v) for v in g[column]), f"{slope(g.n_mission_uavs, g[column]):.2f}")
+        out.print(t)
+    out.print("slope: fitted log-log slope against n (0 = O(1), 1 = O(n), 2 = O(n^2))")
     folder = Path(out_dir) / "complexity"
     try:
         folder.mkdir(parents=True, exist_ok=True)
@@ -357,11 +349,13 @@ def _complexity(ns: tuple[int, ...], decisions: int, out_dir: str) -> None:
         out.print("no PNG: matplotlib is not installed (pip install -e '.[report]')")
         return
     fig, axes = plt.subplots(1, 2, figsize=(10, 4))
-    for name, g in df.groupby("strategy", sort=False):
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for c, (name, g) in enumerate(df.groupby("strategy", sort=False)):
         g = g.sort_values("n_mission_uavs")
-        axes[0].loglog(g.n_mission_uavs, g.decision_s * 1e6, marker="o", label=name)
+        style = {"marker": "o", "label": name, "color": colors[c % len(colors)]}
+        axes[0].loglog(g.n_mission_uavs, g.decision_s * 1e6, **style)
         if g.evals.notna().any():
-            axes[1].loglog(g.n_mission_uavs, g.evals, marker="o", label=name)
+            axes[1].loglog(g.n_mission_uavs, g.evals, **style)
     axes[0].set(xlabel="mission UAVs n", ylabel="wall time per decision (µs)", title="decision time")
     axes[1].set(xlabel="mission UAVs n", ylabel="objective evaluations", title="evaluations per decision")
     for ax in axes:
