@@ -127,3 +127,19 @@ def test_complexity_benchmark_small(tmp_path):
     pso = df[df.strategy == "pso"]
     assert (pso.evals == 30 * 61).all() and (pso.decision_s > 0).all()
     assert "slope" in result.output
+
+
+@pytest.mark.parametrize("require_range", [False, True])
+def test_tabu_range_constraint_keeps_every_node_within_d(require_range):
+    # Nodes 560 km apart, relay at 200 km: the best point overall is near the GS (its link at the
+    # top rate, the far UAV out of range: psi = 4); within D = 300 km of both (x in ~261-299 km)
+    # psi is only 2. The constraint must trade the rate for keeping both links.
+    strat, obs = two_node_setup("tabu", require_range=require_range)
+    xy = np.array([[0.0, 0.0], [560_000.0, 0.0]])
+    obs = obs._replace(node_xy=xy, relay_xy=np.array([200_000.0, 0.0]))
+    target, _, value = strat.plan(obs)
+    in_range = strat.ctx.channel.distances(target, xy) <= strat.ctx.channel.range_m
+    if require_range:
+        assert in_range.all() and 2.0 < value < 3.0, (target, value)
+    else:
+        assert not in_range.all() and value > 4.0, (target, value)
