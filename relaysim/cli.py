@@ -127,6 +127,102 @@ def _print_summary(r, path) -> None:
 
 
 @cli.command()
+@click.argument("scenario", metavar="SCENARIO")
+@click.option(
+    "--strategies",
+    "names",
+    default="fixed,capf,capf-game",
+    show_default=True,
+    help="Comma-separated strategies; gains are relative to the first.",
+)
+@click.option(
+    "--replications",
+    "-r",
+    default=10,
+    show_default=True,
+    type=click.IntRange(min=1),
+    help="Seeds per strategy (the same seeds for every strategy).",
+)
+@click.option(
+    "--seed",
+    "first_seed",
+    type=click.IntRange(min=0),
+    default=None,
+    help="First seed (default: the scenario's); replications use seed, seed+1, ...",
+)
+@click.option(
+    "--jobs",
+    "-j",
+    type=click.IntRange(min=1),
+    default=None,
+    help="Parallel runs in local processes (default: all cores).",
+)
+@_scenario_options
+@click.option("--out", "out_dir", default="results", show_default=True, metavar="DIR", help="Results folder.")
+@click.option("--quiet", "-q", is_flag=True, help="No progress bar.")
+def compare(scenario, names, replications, first_seed, jobs, overrides, out_dir, quiet):
+    """Paired comparison: every strategy on the same seeds (common random numbers).
+
+    Prints, per strategy, the mean throughput with a 95% confidence interval across
+    replications, the paired gain over the first strategy with its own interval, and the
+    advantage ratio (share of recorded periods in which it beats the first strategy).
+    """
+    import os
+
+    from relaysim import registry
+    from relaysim.experiment import compare_table, run_comparison
+    from relaysim.scenario import find_scenario, load_scenario
+
+    s = load_scenario(find_scenario(scenario), overrides)
+    strategies = [n.strip() for n in names.split(",") if n.strip()]
+    if len(strategies) < 2:
+        raise click.UsageError("give at least two strategies, e.g. --strategies fixed,capf")
+    for name in strategies:
+        registry.load(name)
+    seed0 = s.seed if first_seed is None else first_seed
+    seeds = list(range(seed0, seed0 + replications))
+    total = len(seeds) * len(strategies)
+    if quiet:
+        run_comparison(s, strategies, seeds, out_dir, jobs or os.cpu_count() or 1)
+    else:
+        with Progress(
+            TextColumn("[bold]runs"),
+            BarColumn(),
+            MofNCompleteColumn(),
+            TimeRemainingColumn(),
+            console=err,
+            transient=True,
+        ) as bar:
+            task = bar.add_task("", total=total)
+            run_comparison(
+                s, strategies, seeds, out_dir, jobs or os.cpu_count() or 1, progress=lambda: bar.advance(task)
+            )
+    table = compare_table(out_dir, s.name, strategies, seeds)
+    folder = Path(out_dir) / "compare"
+    folder.mkdir(parents=True, exist_ok=True)
+    table.to_parquet(folder / f"{s.name}.parquet", index=False)
+    t = Table(
+        title=f"relaysim compare: {s.name}, {replications} paired replications (seeds {seeds[0]}-{seeds[-1]})"
+    )
+    for col in (
+        "strategy",
+        "mean throughput (bit/s) [95% CI]",
+        f"gain over {strategies[0]} % [95% CI]",
+        f"advantage over {strategies[0]}",
+    ):
+        t.add_column(col, justify="right")
+    for row in table.itertuples():
+        t.add_row(
+            row.strategy,
+            f"{row.mean_throughput_bps:.4f} [{row.ci_low:.4f}, {row.ci_high:.4f}]",
+            f"{row.gain_pct:+.2f} [{row.gain_ci_low:+.2f}, {row.gain_ci_high:+.2f}]",
+            f"{row.advantage_ratio:.3f}",
+        )
+    out.print(t)
+    out.print(f"results: {out_dir}/ (comparison table: {folder / (s.name + '.parquet')})", soft_wrap=True)
+
+
+@cli.command()
 @click.argument("file", metavar="FILE")
 @_scenario_options
 @click.option("--json", "as_json", is_flag=True, help="Print the resolved scenario as JSON.")

@@ -136,7 +136,7 @@ class Recorder:
         """Create the run's folders (replacing an earlier run of the same partition)."""
         try:
             self.out.mkdir(parents=True, exist_ok=True)
-            probe = self.out / ".relaysim-write-test"
+            probe = self.out / f".relaysim-write-test-{os.getpid()}"
             probe.write_bytes(b"")
             probe.unlink()
             for table in (*TABLES, "runs"):
