@@ -464,6 +464,46 @@ def _complexity(ns: tuple[int, ...], decisions: int, out_dir: str) -> None:
 
 
 @cli.command()
+@click.argument("results", metavar="RESULTS", default="results")
+@click.option(
+    "--table",
+    default="summary",
+    show_default=True,
+    type=click.Choice(["trace", "links", "summary", "link_summary"]),
+    help="Which table.",
+)
+@click.option("--where", metavar="EXPR", help="Filter, e.g. \"strategy == 'capf' and seed in [1, 2]\".")
+@click.option("--group-by", metavar="COLS", help="Comma-separated columns to group by.")
+@click.option(
+    "--metrics",
+    metavar="COLS",
+    help="Comma-separated columns or agg(column), e.g. mean_throughput_bps,std(wall_s).",
+)
+@click.option(
+    "--format", "fmt", default="table", show_default=True, type=click.Choice(["table", "csv", "json"])
+)
+def query(results, table, where, group_by, metrics, fmt):
+    """Query a results folder (filters are pushed down to the Parquet partitions)."""
+    from relaysim.results import query as run_query
+
+    split = lambda text: [c.strip() for c in text.split(",") if c.strip()] if text else None  # noqa: E731
+    df = run_query(results, table, where, split(group_by), split(metrics))
+    if fmt == "csv":
+        click.echo(df.to_csv(index=False), nl=False)
+    elif fmt == "json":
+        click.echo(df.to_json(orient="records", indent=2))
+    else:
+        t = Table(title=f"{results}/{table}: {len(df):,} rows")
+        for col in df.columns:
+            t.add_column(str(col), overflow="fold")
+        for row in df.head(200).itertuples(index=False):
+            t.add_row(*(f"{v:.6g}" if isinstance(v, float) else str(v) for v in row))
+        out.print(t)
+        if len(df) > 200:
+            out.print(f"(first 200 of {len(df):,} rows; use --format csv for all)")
+
+
+@cli.command()
 def schema():
     """Print the JSON Schema of scenario files (for editors and validators)."""
     from relaysim.scenario import Scenario
