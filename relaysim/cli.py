@@ -223,6 +223,91 @@ def compare(scenario, names, replications, first_seed, jobs, overrides, out_dir,
 
 
 @cli.command()
+@click.argument("sweep_file", metavar="SWEEP.yaml")
+@click.option(
+    "--jobs",
+    "-j",
+    type=click.IntRange(min=1),
+    default=None,
+    help="Parallel runs in local processes (default: all cores).",
+)
+@click.option("--out", "out_dir", default="results", show_default=True, metavar="DIR", help="Results folder.")
+@click.option("--fail-fast", is_flag=True, help="Stop at the first failing run (default: record it, go on).")
+@click.option(
+    "--dry-run", is_flag=True, help="Print the run matrix and what is already complete; run nothing."
+)
+@click.option("--quiet", "-q", is_flag=True, help="No progress bar.")
+def sweep(sweep_file, jobs, out_dir, fail_fast, dry_run, quiet):
+    """Run a parameter sweep: grid and zipped axes x strategies x seeds, resumable.
+
+    The run matrix and every run's id (a hash of the resolved scenario, strategy, parameters and
+    seed) are fixed before anything runs. Runs already complete in DIR are skipped; partial or
+    failed ones are run again.
+    """
+    import os
+
+    import pandas as pd
+
+    from relaysim import registry
+    from relaysim.experiment import plan_sweep, run_status, run_sweep
+
+    runs = plan_sweep(sweep_file)
+    for name in sorted({r.strategy for r in runs}):
+        registry.load(name)
+    points = pd.DataFrame(
+        [
+            {
+                "run_id": r.run_id,
+                "strategy": r.strategy,
+                "seed": r.seed,
+                **{f"param.{k}": v for k, v in r.point.items()},
+            }
+            for r in runs
+        ]
+    )
+    status = [run_status(out_dir, r) for r in runs]
+    out.print(f"sweep {sweep_file}: {len(runs)} runs ({status.count('complete')} already complete)")
+    if dry_run:
+        out.print(points.assign(status=status).to_string(index=False))
+        return
+    folder = Path(out_dir) / "sweeps"
+    folder.mkdir(parents=True, exist_ok=True)
+    points.to_parquet(folder / f"{Path(sweep_file).stem}.parquet", index=False)
+    todo = len(runs) - status.count("complete")
+    jobs = jobs or os.cpu_count() or 1
+    if quiet:
+        report = run_sweep(runs, out_dir, jobs, fail_fast)
+    else:
+        with Progress(
+            TextColumn("[bold]runs"),
+            BarColumn(),
+            MofNCompleteColumn(),
+            TextColumn("{task.fields[failed]}"),
+            TimeRemainingColumn(),
+            console=err,
+            transient=True,
+        ) as bar:
+            task = bar.add_task("", total=todo, failed="")
+
+            def progress(report):
+                bar.update(
+                    task,
+                    completed=len(report["done"]) + len(report["failed"]),
+                    failed=f"{len(report['failed'])} failed" if report["failed"] else "",
+                )
+
+            report = run_sweep(runs, out_dir, jobs, fail_fast, progress)
+    out.print(
+        f"done {len(report['done'])}, skipped {len(report['skipped'])} (complete), "
+        f"failed {len(report['failed'])}"
+    )
+    for run_id, error in report["failed"]:
+        out.print(f"  failed {run_id}: {error}", soft_wrap=True)
+    if report["failed"]:
+        raise SystemExit(1)
+
+
+@cli.command()
 @click.argument("file", metavar="FILE")
 @_scenario_options
 @click.option("--json", "as_json", is_flag=True, help="Print the resolved scenario as JSON.")

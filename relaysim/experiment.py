@@ -102,3 +102,149 @@ def compare_table(
             }
         )
     return pd.DataFrame(rows)
+
+
+# Sweeps ----------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, slots=True)
+class PlannedRun:
+    """One run of a sweep, fixed before anything runs."""
+
+    run_id: str
+    point: dict  # the swept values, key path -> value
+    strategy: str
+    seed: int
+    scenario_json: str
+
+
+def load_sweep(path: str | Path) -> tuple[dict, Path]:
+    """The raw sweep document and its folder (``base`` is relative to it)."""
+    from relaysim.errors import ScenarioError
+    from relaysim.scenario import read_yaml
+
+    path = Path(path)
+    doc = read_yaml(path)
+    allowed = {"base", "strategies", "replications", "seed", "set", "grid", "zip", "name"}
+    unknown = sorted(set(doc) - allowed)
+    if unknown:
+        raise ScenarioError(
+            f"{path}: unknown sweep key '{unknown[0]}'; valid keys: {', '.join(sorted(allowed))}"
+        )
+    for key in ("base", "strategies"):
+        if key not in doc:
+            raise ScenarioError(f"{path}: a sweep needs '{key}'")
+    return doc, path.parent
+
+
+def plan_sweep(path: str | Path) -> list[PlannedRun]:
+    """Expand a sweep file into its run matrix (grid x zipped rows x strategies x seeds)."""
+    import hashlib
+    import itertools
+    import json
+
+    from relaysim.errors import ScenarioError
+    from relaysim.scenario import apply_override, read_yaml, resolve_extends, scenario_from_dict
+
+    doc, folder = load_sweep(path)
+    base_path = folder / doc["base"]
+    grid = doc.get("grid") or {}
+    zipped = doc.get("zip") or {}
+    lengths = {len(v) for v in zipped.values()}
+    if len(lengths) > 1:
+        raise ScenarioError(f"{path}: every list under 'zip' needs the same length, got {sorted(lengths)}")
+    zip_rows = [dict(zip(zipped, row, strict=True)) for row in zip(*zipped.values(), strict=True)] or [{}]
+    grid_rows = [dict(zip(grid, combo, strict=True)) for combo in itertools.product(*grid.values())] or [{}]
+    strategies = doc["strategies"]
+    if isinstance(strategies, str):
+        strategies = [s.strip() for s in strategies.split(",")]
+    replications = int(doc.get("replications", 1))
+    runs = []
+    for g in grid_rows:
+        for z in zip_rows:
+            point = {**g, **z}
+            raw = resolve_extends(read_yaml(base_path), base_path)
+            for item in doc.get("set", []):
+                apply_override(raw, item)
+            for key, value in point.items():
+                apply_override(raw, f"{key}={json.dumps(value)}")
+            point_id = hashlib.sha256(json.dumps(point, sort_keys=True).encode()).hexdigest()[:8]
+            base_name = doc.get("name", raw.get("name", "sweep"))
+            raw["name"] = f"{base_name}.{point_id}" if point else base_name
+            s = scenario_from_dict(raw, source=f"{path} at {point}")
+            seed0 = int(doc.get("seed", s.seed))
+            for strategy in strategies:
+                for seed in range(seed0, seed0 + replications):
+                    key = json.dumps([s.to_json(), strategy, s.params_for(strategy), seed], sort_keys=True)
+                    runs.append(
+                        PlannedRun(
+                            hashlib.sha256(key.encode()).hexdigest()[:16], point, strategy, seed, s.to_json()
+                        )
+                    )
+    return runs
+
+
+def run_status(out_dir: str | Path, run: PlannedRun) -> str:
+    """``complete`` if the folder holds this exact run, finished; else ``missing``/``partial``."""
+    import json
+
+    from relaysim.recorder import partition
+    from relaysim.scenario import Scenario as _Scenario
+
+    name = _Scenario.model_validate_json(run.scenario_json).name
+    manifest = Path(out_dir) / "runs" / partition(name, run.strategy, run.seed) / "manifest.json"
+    if not manifest.exists():
+        return "missing"
+    doc = json.loads(manifest.read_text())
+    if doc.get("status") == "complete" and doc.get("run_id") == run.run_id:
+        return "complete"
+    return "partial"
+
+
+def _sweep_one(args) -> tuple[str, str | None]:
+    from relaysim.engine import simulate
+    from relaysim.errors import RelaysimError
+
+    run_id, scenario_json, strategy, seed, out_dir = args
+    try:
+        simulate(
+            Scenario.model_validate_json(scenario_json),
+            strategy=strategy,
+            seed=seed,
+            out_dir=out_dir,
+            run_id=run_id,
+        )
+    except RelaysimError as exc:
+        return run_id, str(exc)
+    return run_id, None
+
+
+def run_sweep(
+    runs: list[PlannedRun], out_dir: str | Path, jobs: int = 1, fail_fast: bool = False, progress=None
+) -> dict[str, list]:
+    """Run what is not complete yet; returns ids ``{"done": [...], "skipped": [...],
+    "failed": [(id, error), ...]}``."""
+    todo = [r for r in runs if run_status(out_dir, r) != "complete"]
+    report: dict[str, list] = {"done": [], "skipped": [r.run_id for r in runs if r not in todo], "failed": []}
+    work = [(r.run_id, r.scenario_json, r.strategy, r.seed, str(out_dir)) for r in todo]
+
+    def record(result) -> bool:
+        run_id, error = result
+        (report["failed"] if error else report["done"]).append((run_id, error) if error else run_id)
+        if progress is not None:
+            progress(report)
+        return bool(error) and fail_fast
+
+    if jobs <= 1:
+        for item in work:
+            if record(_sweep_one(item)):
+                break
+        return report
+    with ProcessPoolExecutor(max_workers=jobs) as pool:
+        futures = [pool.submit(_sweep_one, item) for item in work]
+        for future in futures:
+            if record(future.result()):
+                for f in futures:
+                    f.cancel()
+                break
+    return report

@@ -80,6 +80,7 @@ def simulate(
     mode: str | None = None,
     out_dir: str | Path = "results",
     progress: Callable[[int], None] | None = None,
+    run_id: str | None = None,
 ) -> RunResult:
     """Run ``strategy`` (default: the scenario's) on ``scenario`` and write the results.
 
@@ -89,7 +90,7 @@ def simulate(
     s = with_run_settings(scenario, strategy, seed, mode)
     origin = registry.info(s.strategy)
     instance = registry.create(s.strategy, s.params_for(s.strategy))
-    return simulate_with(instance, s, out_dir=out_dir, progress=progress, origin=origin)
+    return simulate_with(instance, s, out_dir=out_dir, progress=progress, origin=origin, run_id=run_id)
 
 
 def simulate_with(
@@ -99,6 +100,7 @@ def simulate_with(
     out_dir: str | Path = "results",
     progress: Callable[[int], None] | None = None,
     origin: registry.StrategyInfo | None = None,
+    run_id: str | None = None,
 ) -> RunResult:
     """Run an already built strategy object on ``s`` (the scenario's strategy name is only
     used when ``origin`` is given)."""
@@ -122,6 +124,7 @@ def simulate_with(
         "seed": s.seed,
         "scenario_name": s.name,
         "scenario_hash": s.config_hash,
+        "run_id": run_id,
     }
     rec = Recorder(
         out_dir,

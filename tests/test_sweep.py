@@ -1,0 +1,145 @@
+"""Sweeps: a fixed run matrix, resume after a crash, failures recorded, same bytes for any --jobs."""
+
+import json
+import os
+import signal
+import subprocess
+import time
+
+import pandas as pd
+import pytest
+import yaml
+from click.testing import CliRunner
+
+from relaysim.cli import cli
+from relaysim.experiment import plan_sweep, run_status
+
+from .conftest import ROOT, TINY, relaysim_command
+
+BOOM = """
+from relaysim.strategy import Decision
+class Boom:
+    name = "boom"
+    def reset(self, ctx): pass
+    def decide(self, obs):
+        if obs.tick == 100: raise RuntimeError("kaput")
+        return Decision((1.0, 0.0))
+class Slow:
+    name = "slow"
+    def reset(self, ctx): pass
+    def decide(self, obs):
+        return Decision((1.0, 0.0))
+"""
+
+
+@pytest.fixture
+def sweep_file(tmp_path):
+    (tmp_path / "base.yaml").write_text(yaml.safe_dump(TINY))
+    doc = {
+        "base": "base.yaml",
+        "name": "sw",
+        "strategies": ["fixed", "capf"],
+        "replications": 2,
+        "set": ["duration.control_periods=1500"],
+        "grid": {"relay.speed_mps": [20, 30]},
+        "zip": {"csi.latency_s": [0, 0.02], "csi.error_db": [0, 1]},
+    }
+    path = tmp_path / "sweep.yaml"
+    path.write_text(yaml.safe_dump(doc))
+    return path
+
+
+def test_matrix_and_ids_are_fixed_before_running(sweep_file):
+    a, b = plan_sweep(sweep_file), plan_sweep(sweep_file)
+    assert len(a) == 2 * 2 * 2 * 2  # grid x zipped rows x strategies x seeds
+    assert [r.run_id for r in a] == [r.run_id for r in b] and len({r.run_id for r in a}) == len(a)
+    points = {json.dumps(r.point, sort_keys=True) for r in a}
+    assert len(points) == 4 and {"relay.speed_mps": 30, "csi.latency_s": 0.02, "csi.error_db": 1} in [
+        r.point for r in a
+    ]
+
+
+def invoke(*args):
+    return CliRunner().invoke(cli, ["sweep", *map(str, args)])
+
+
+def test_resume_skips_complete_runs_and_reruns_partial_ones(sweep_file, tmp_path):
+    out = tmp_path / "out"
+    first = invoke(sweep_file, "--out", out, "-q", "--jobs", "1")
+    assert first.exit_code == 0 and "done 16, skipped 0" in first.output
+    runs = plan_sweep(sweep_file)
+    assert all(run_status(out, r) == "complete" for r in runs)
+    # A crashed run leaves its manifest 'running': resume runs exactly that one again.
+    manifest = next((out / "runs").rglob("manifest.json"))
+    doc = json.loads(manifest.read_text())
+    doc["status"] = "running"
+    manifest.write_text(json.dumps(doc))
+    again = invoke(sweep_file, "--out", out, "-q", "--jobs", "1")
+    assert "done 1, skipped 15" in again.output
+    assert len(pd.read_parquet(out / "summary")) == 16
+
+
+def test_same_bytes_with_one_or_two_jobs(sweep_file, tmp_path):
+    for jobs in (1, 2):
+        assert invoke(sweep_file, "--out", tmp_path / f"j{jobs}", "-q", "--jobs", jobs).exit_code == 0
+    files = sorted(p.relative_to(tmp_path / "j1") for p in (tmp_path / "j1" / "trace").rglob("*.parquet"))
+    assert len({f.parent for f in files}) == 16
+    for f in files:
+        assert (tmp_path / "j1" / f).read_bytes() == (tmp_path / "j2" / f).read_bytes()
+
+
+def test_failures_are_recorded_and_the_sweep_goes_on(tmp_path, monkeypatch):
+    (tmp_path / "boom_plugin.py").write_text(BOOM)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    monkeypatch.setenv("PYTHONPATH", str(tmp_path))
+    (tmp_path / "base.yaml").write_text(yaml.safe_dump(TINY))
+    doc = {
+        "base": "base.yaml",
+        "strategies": ["boom_plugin:Boom", "fixed"],
+        "replications": 2,
+        "set": ["duration.control_periods=500"],
+    }
+    (tmp_path / "s.yaml").write_text(yaml.safe_dump(doc))
+    r = invoke(tmp_path / "s.yaml", "--out", tmp_path / "o", "-q", "--jobs", "1")
+    assert r.exit_code == 1 and "done 2, skipped 0 (complete), failed 2" in r.output
+    assert "failed at control period 100: RuntimeError: kaput" in r.output
+    fast = invoke(tmp_path / "s.yaml", "--out", tmp_path / "f", "-q", "--jobs", "1", "--fail-fast")
+    assert fast.exit_code == 1 and "failed 1" in fast.output
+
+
+@pytest.mark.slow
+def test_resume_after_killing_the_sweep_mid_run(tmp_path):
+    (tmp_path / "boom_plugin.py").write_text(BOOM)
+    (tmp_path / "base.yaml").write_text(yaml.safe_dump(TINY))
+    doc = {
+        "base": "base.yaml",
+        "strategies": ["boom_plugin:Slow"],
+        "replications": 6,
+        "set": ["duration.control_periods=60000"],
+    }  # event mode, about a second a run
+    (tmp_path / "s.yaml").write_text(yaml.safe_dump(doc))
+    env = {**os.environ, "PYTHONPATH": str(tmp_path)}
+    cmd = [*relaysim_command(), "sweep", str(tmp_path / "s.yaml"), "--out", str(tmp_path / "o"), "-q"]
+    proc = subprocess.Popen(
+        [*cmd, "-j", "1"],
+        env=env,
+        cwd=ROOT,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        start_new_session=True,
+    )
+    runs = plan_sweep(tmp_path / "s.yaml")
+    deadline = time.time() + 120
+    while time.time() < deadline and sum(run_status(tmp_path / "o", r) == "complete" for r in runs) < 2:
+        time.sleep(0.2)
+    time.sleep(0.5)  # now well inside a later run
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    states = [run_status(tmp_path / "o", r) for r in runs]
+    assert states.count("complete") >= 2 and "partial" in states, states
+    done = subprocess.run([*cmd, "-j", "1"], env=env, cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert f"skipped {states.count('complete')}" in done.stdout
+    assert all(run_status(tmp_path / "o", r) == "complete" for r in runs)
+    trace = pd.read_parquet(tmp_path / "o" / "trace")
+    assert len(trace) == 6 * 60000 // 10 and not trace.duplicated(["seed", "tick"]).any()
