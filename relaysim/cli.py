@@ -589,6 +589,17 @@ def query(results, table, where, group_by, metrics, fmt):
 
 
 @cli.command()
+@click.argument("results", metavar="RESULTS", default="results")
+@click.option("--out", "out_dir", default="report", show_default=True, metavar="DIR", help="Where to write.")
+def report(results, out_dir):
+    """Figures (PNG) and an HTML page with the comparison tables, from a results folder."""
+    from relaysim.report import build_report
+
+    page = build_report(results, out_dir)
+    out.print(f"report: {page}", soft_wrap=True)
+
+
+@cli.command()
 def schema():
     """Print the JSON Schema of scenario files (for editors and validators)."""
     from relaysim.scenario import Scenario

@@ -1,0 +1,223 @@
+"""``relaysim report``: PNG figures and a self-contained HTML page from a results folder.
+
+The figures are the analogues of the paper's Figs. 10-15: relay trajectories in top view with the
+mission paths, instantaneous throughput, mean throughput with 95 % intervals across seeds, the
+advantage ratio over time against the first strategy, the sum of CSI over time with its FFT and
+dominant cycle length, and mean throughput per scenario (for scenarios that differ, e.g., in their
+weights). matplotlib is an optional extra (``pip install -e '.[report]'``).
+"""
+
+from __future__ import annotations
+
+import html
+import json
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from relaysim.errors import RelaysimError, ResultsError
+from relaysim.experiment import t_interval
+from relaysim.results import load_results
+
+
+def _pyplot():
+    try:
+        import matplotlib
+    except ImportError:
+        raise RelaysimError("relaysim report needs matplotlib: pip install -e '.[report]'") from None
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def dominant_cycle_s(t_s: np.ndarray, values: np.ndarray) -> float:
+    """Period (s) of the strongest non-zero frequency of a uniformly sampled series."""
+    x = np.asarray(values, dtype=float) - np.mean(values)
+    if len(x) < 4:
+        return float("nan")
+    dt = float(np.median(np.diff(t_s)))
+    power = np.abs(np.fft.rfft(x)) ** 2
+    freqs = np.fft.rfftfreq(len(x), dt)
+    k = int(np.argmax(power[1:]) + 1)
+    return 1.0 / freqs[k]
+
+
+def build_report(results: str | Path, out_dir: str | Path) -> Path:
+    """Write the figures and ``index.html`` into ``out_dir``; returns the HTML path."""
+    plt = _pyplot()
+    r = load_results(results)
+    if r.trace.empty or r.summary.empty:
+        raise ResultsError(f"{results}: no complete runs to report on")
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    trace = r.trace.sort_values(["scenario", "strategy", "seed", "tick"])
+    strategies = list(dict.fromkeys(r.summary.sort_values("strategy").strategy))
+    if "fixed" in strategies:
+        strategies.remove("fixed")
+        strategies.insert(0, "fixed")
+    scenarios = sorted(r.summary.scenario.unique())
+    main = scenarios[0]
+    seed = int(trace[trace.scenario == main].seed.min())
+    one = trace[(trace.scenario == main) & (trace.seed == seed)]
+    figures: list[tuple[str, str]] = []
+
+    def save(fig, name, caption):
+        fig.tight_layout()
+        fig.savefig(out / name, dpi=110)
+        plt.close(fig)
+        figures.append((name, caption))
+
+    # Fig. 10: trajectories in top view, with the mission-UAV paths from the stored scenario.
+    fig, ax = plt.subplots(figsize=(10, 4.5))
+    for st in strategies:
+        g = one[one.strategy == st]
+        ax.plot(g.relay_x_m / 1e3, g.relay_y_m / 1e3, label=f"relay: {st}")
+    paths = _mission_paths(results, main)
+    for name, xy in paths.items():
+        ax.plot(xy[:, 0] / 1e3, xy[:, 1] / 1e3, "--", lw=0.8, color="grey")
+        ax.annotate(name, xy[0] / 1e3, fontsize=7, color="grey")
+    ax.plot([0], [0], "k^", label="ground station")
+    ax.set(
+        xlabel="x (km)", ylabel="y (km)", title=f"{main}: relay trajectories (seed {seed})", aspect="equal"
+    )
+    ax.legend(fontsize=8)
+    save(fig, "trajectories.png", "Relay trajectories in top view, mission paths dashed (cf. Fig. 10)")
+
+    # Fig. 11a / 13b / 15a: instantaneous throughput.
+    fig, ax = plt.subplots(figsize=(9, 4))
+    for st in strategies:
+        g = one[one.strategy == st]
+        window = max(1, len(g) // 200)
+        ax.plot(g.time_s, g.throughput_bps.rolling(window, min_periods=1).mean(), lw=0.8, label=st)
+    ax.set(
+        xlabel="time (s)",
+        ylabel="throughput (bit/s)",
+        title=f"{main}: instantaneous throughput (rolling mean)",
+    )
+    ax.legend(fontsize=8)
+    save(fig, "throughput.png", "Instantaneous throughput of each strategy (cf. Figs. 11a, 13b, 15a)")
+
+    # Fig. 11b / 15b: mean throughput with intervals across seeds.
+    summ = r.summary[r.summary.scenario == main]
+    rows = []
+    for st in strategies:
+        ci = t_interval(summ[summ.strategy == st].mean_throughput_bps)
+        rows.append((st, ci))
+    fig, ax = plt.subplots(figsize=(6, 4))
+    means = [ci.mean for _, ci in rows]
+    errs = [0 if np.isnan(ci.low) else ci.mean - ci.low for _, ci in rows]
+    ax.bar([st for st, _ in rows], means, yerr=errs, capsize=6, color="tab:blue")
+    ax.set(ylabel="mean throughput (bit/s)", title=f"{main}: mean throughput, 95% CI over seeds")
+    save(fig, "mean_throughput.png", "Mean throughput with 95 % intervals across seeds (cf. Figs. 11b, 15b)")
+
+    # Fig. 12: advantage ratio over time against the first strategy.
+    base = strategies[0]
+    wide = one.pivot_table(index="time_s", columns="strategy", values="throughput_bps")
+    fig, ax = plt.subplots(figsize=(9, 4))
+    for st in strategies[1:]:
+        wins = (wide[st] > wide[base]).astype(float)
+        ax.plot(wide.index, wins.expanding().mean(), label=f"{st} over {base}")
+    ax.set(
+        xlabel="time (s)",
+        ylabel="advantage ratio",
+        ylim=(0, 1),
+        title=f"{main}: share of periods beating {base} (cumulative)",
+    )
+    ax.legend(fontsize=8)
+    save(fig, "advantage_ratio.png", f"Advantage ratio over time against {base} (cf. Fig. 12)")
+
+    # Fig. 13c-d: sum of CSI and its FFT.
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(11, 4))
+    cycles = {}
+    for st in strategies:
+        g = one[one.strategy == st]
+        a1.plot(g.time_s, g.sum_csi, lw=0.6, label=st)
+        x = g.sum_csi.to_numpy() - g.sum_csi.mean()
+        dt = float(np.median(np.diff(g.time_s))) if len(g) > 1 else 1.0
+        power = np.abs(np.fft.rfft(x)) ** 2
+        freqs = np.fft.rfftfreq(len(x), dt)
+        a2.semilogy(freqs[1:], power[1:], lw=0.6, label=st)
+        cycles[st] = dominant_cycle_s(g.time_s.to_numpy(), g.sum_csi.to_numpy())
+    a1.set(xlabel="time (s)", ylabel="sum of CSI", title="sum of CSI")
+    a2.set(xlabel="frequency (Hz)", ylabel="power", title="FFT of the sum of CSI")
+    a1.legend(fontsize=8)
+    caption = "; ".join(f"{st}: dominant cycle {c:,.1f} s" for st, c in cycles.items())
+    save(fig, "sum_csi_fft.png", f"Sum of CSI over time and its FFT (cf. Fig. 13c-d). {caption}")
+
+    # Fig. 14: mean throughput per scenario (e.g. different weights).
+    table = r.summary.groupby(["scenario", "strategy"]).mean_throughput_bps.mean().unstack("strategy")
+    fig, ax = plt.subplots(figsize=(7, 4))
+    table.reindex(columns=[s for s in strategies if s in table.columns]).plot.bar(ax=ax, rot=0)
+    ax.set(ylabel="mean throughput (bit/s)", title="mean throughput per scenario (cf. Fig. 14)")
+    save(
+        fig,
+        "scenarios.png",
+        "Mean throughput per scenario and strategy, e.g. equal vs unequal weights (cf. Fig. 14)",
+    )
+
+    comparison = _comparison(r.summary, trace, strategies)
+    page = out / "index.html"
+    page.write_text(_html(results, figures, comparison, cycles))
+    return page
+
+
+def _mission_paths(results, scenario: str) -> dict[str, np.ndarray]:
+    from relaysim.engine.world import build_paths
+    from relaysim.scenario import Scenario
+
+    found = sorted(Path(results).glob(f"runs/scenario={scenario}/strategy=*/seed=*/scenario.json"))
+    if not found:
+        return {}
+    doc = json.loads(found[0].read_text())
+    doc.pop("derived", None)
+    s = Scenario.model_validate(doc)
+    out = {}
+    for uav, path in zip(s.mission_uavs, build_paths(s)[1:], strict=True):
+        t = np.linspace(0, path.loop_period_s, 400)
+        out[uav.id] = path.positions(t)
+    return out
+
+
+def _comparison(summary: pd.DataFrame, trace: pd.DataFrame, strategies: list[str]) -> pd.DataFrame:
+    rows = []
+    for scenario, s in summary.groupby("scenario"):
+        per = s.pivot_table(index="seed", columns="strategy", values="mean_throughput_bps")
+        base = strategies[0] if strategies[0] in per.columns else per.columns[0]
+        wide = trace[trace.scenario == scenario].pivot_table(
+            index=["seed", "tick"], columns="strategy", values="throughput_bps"
+        )
+        for st in [x for x in strategies if x in per.columns]:
+            ci = t_interval(per[st].dropna())
+            gain = t_interval((100 * (per[st] - per[base]) / per[base]).dropna())
+            rows.append(
+                {
+                    "scenario": scenario,
+                    "strategy": st,
+                    "seeds": int(per[st].count()),
+                    "mean (bit/s)": f"{ci.mean:.4f}",
+                    "95% CI": f"[{ci.low:.4f}, {ci.high:.4f}]",
+                    f"gain over {base} %": f"{gain.mean:+.2f} [{gain.low:+.2f}, {gain.high:+.2f}]",
+                    "advantage ratio": f"{(wide[st] > wide[base]).mean():.3f}",
+                }
+            )
+    return pd.DataFrame(rows)
+
+
+def _html(results, figures, comparison: pd.DataFrame, cycles: dict) -> str:
+    items = "\n".join(
+        f'<figure><img src="{html.escape(name)}" alt="{html.escape(caption)}">'
+        f"<figcaption>{html.escape(caption)}</figcaption></figure>"
+        for name, caption in figures
+    )
+    return f"""<!doctype html>
+<html><head><meta charset="utf-8"><title>relaysim report: {html.escape(str(results))}</title>
+<style>body{{font-family:sans-serif;max-width:1100px;margin:2em auto}} img{{max-width:100%}}
+table{{border-collapse:collapse}} td,th{{border:1px solid #ccc;padding:4px 8px;text-align:right}}</style>
+</head><body>
+<h1>relaysim report</h1><p>Results folder: <code>{html.escape(str(results))}</code></p>
+<h2>Comparison</h2>{comparison.to_html(index=False, escape=True)}
+<h2>Figures</h2>{items}
+</body></html>
+"""

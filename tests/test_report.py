@@ -1,0 +1,60 @@
+"""relaysim report: every figure is a real PNG and the HTML page embeds them with the tables."""
+
+import re
+import sys
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from relaysim.cli import cli
+from relaysim.engine import simulate
+from relaysim.errors import RelaysimError
+from relaysim.report import build_report, dominant_cycle_s
+
+PNG = b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.fixture(scope="module")
+def results(tmp_path_factory):
+    from relaysim.scenario import scenario_from_dict
+
+    from .conftest import TINY
+
+    out = tmp_path_factory.mktemp("rep")
+    s = scenario_from_dict(TINY)
+    for strategy in ("fixed", "capf"):
+        for seed in (1, 2):
+            simulate(s, strategy=strategy, seed=seed, out_dir=out)
+    return out
+
+
+def test_report_writes_every_figure_and_an_html_page(results, tmp_path):
+    r = CliRunner().invoke(cli, ["report", str(results), "--out", str(tmp_path / "rep")])
+    assert r.exit_code == 0, r.output
+    page = (tmp_path / "rep" / "index.html").read_text()
+    images = re.findall(r'<img src="([^"]+)"', page)
+    assert set(images) == {
+        "trajectories.png",
+        "throughput.png",
+        "mean_throughput.png",
+        "advantage_ratio.png",
+        "sum_csi_fft.png",
+        "scenarios.png",
+    }
+    for name in images:
+        data = (tmp_path / "rep" / name).read_bytes()
+        assert data.startswith(PNG) and len(data) > 5000
+    assert "<table" in page and "gain over fixed" in page and "capf" in page
+
+
+def test_dominant_cycle_of_a_known_signal():
+    t = np.arange(0, 20_000, 1.0)
+    x = np.sin(2 * np.pi * t / 2545.18) + 0.3 * np.sin(2 * np.pi * t / 300)
+    assert dominant_cycle_s(t, x) == pytest.approx(2545.18, rel=0.15)  # FFT bin resolution
+
+
+def test_missing_matplotlib_is_one_clear_error(results, tmp_path, monkeypatch):
+    monkeypatch.setitem(sys.modules, "matplotlib", None)
+    with pytest.raises(RelaysimError, match=r"needs matplotlib: pip install -e '\.\[report\]'"):
+        build_report(results, tmp_path / "x")
