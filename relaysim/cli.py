@@ -43,6 +43,14 @@ def cli() -> None:
     """
 
 
+_SCHEDULER = click.option(
+    "--scheduler",
+    metavar="ADDRESS",
+    help="Run on a Dask distributed cluster at ADDRESS ('local': a LocalCluster of --jobs workers); "
+    "needs the dask extra.",
+)
+
+
 def _scenario_options(f):
     f = click.option(
         "--set",
@@ -157,10 +165,11 @@ def _print_summary(r, path) -> None:
     default=None,
     help="Parallel runs in local processes (default: all cores).",
 )
+@_SCHEDULER
 @_scenario_options
 @click.option("--out", "out_dir", default="results", show_default=True, metavar="DIR", help="Results folder.")
 @click.option("--quiet", "-q", is_flag=True, help="No progress bar.")
-def compare(scenario, names, replications, first_seed, jobs, overrides, out_dir, quiet):
+def compare(scenario, names, replications, first_seed, jobs, scheduler, overrides, out_dir, quiet):
     """Paired comparison: every strategy on the same seeds (common random numbers).
 
     Prints, per strategy, the mean throughput with a 95% confidence interval across
@@ -183,7 +192,7 @@ def compare(scenario, names, replications, first_seed, jobs, overrides, out_dir,
     seeds = list(range(seed0, seed0 + replications))
     total = len(seeds) * len(strategies)
     if quiet:
-        run_comparison(s, strategies, seeds, out_dir, jobs or os.cpu_count() or 1)
+        run_comparison(s, strategies, seeds, out_dir, jobs or os.cpu_count() or 1, scheduler=scheduler)
     else:
         with Progress(
             TextColumn("[bold]runs"),
@@ -195,7 +204,13 @@ def compare(scenario, names, replications, first_seed, jobs, overrides, out_dir,
         ) as bar:
             task = bar.add_task("", total=total)
             run_comparison(
-                s, strategies, seeds, out_dir, jobs or os.cpu_count() or 1, progress=lambda: bar.advance(task)
+                s,
+                strategies,
+                seeds,
+                out_dir,
+                jobs or os.cpu_count() or 1,
+                progress=lambda: bar.advance(task),
+                scheduler=scheduler,
             )
     table = compare_table(out_dir, s.name, strategies, seeds)
     folder = Path(out_dir) / "compare"
@@ -222,6 +237,62 @@ def compare(scenario, names, replications, first_seed, jobs, overrides, out_dir,
     out.print(f"results: {out_dir}/ (comparison table: {folder / (s.name + '.parquet')})", soft_wrap=True)
 
 
+class Campaign:
+    """Progress of many runs: a rich bar (done / running / failed, periods per second, ETA), a
+    JSON line per finished run (``--progress jsonl``), or nothing (``--quiet``)."""
+
+    def __init__(self, total: int, jobs: int, mode: str) -> None:
+        self.total, self.jobs, self.mode = total, jobs, mode
+        self.started = time.perf_counter()
+        self.periods = 0
+        self.bar = None
+
+    def __enter__(self):
+        if self.mode == "bar":
+            columns = (
+                TextColumn("[bold]runs"),
+                BarColumn(),
+                MofNCompleteColumn(),
+                TextColumn("{task.fields[state]}"),
+                TimeRemainingColumn(),
+            )
+            self.bar = Progress(*columns, console=err, transient=True)
+            self.bar.__enter__()
+            self.task = self.bar.add_task("", total=self.total, state="")
+        return self
+
+    def __exit__(self, *exc):
+        if self.bar is not None:
+            self.bar.__exit__(*exc)
+
+    def update(self, report, periods: int) -> None:
+        self.periods += periods
+        done, failed = len(report["done"]), len(report["failed"])
+        elapsed = time.perf_counter() - self.started
+        rate = self.periods / elapsed if elapsed > 0 else 0.0
+        running = min(self.jobs, self.total - done - failed)
+        if self.mode == "jsonl":
+            click.echo(
+                json.dumps(
+                    {
+                        "done": done,
+                        "failed": failed,
+                        "running": running,
+                        "total": self.total,
+                        "periods_per_s": round(rate),
+                        "elapsed_s": round(elapsed, 3),
+                    }
+                ),
+                err=True,
+            )
+        elif self.bar is not None:
+            self.bar.update(
+                self.task,
+                completed=done + failed,
+                state=f"{running} running, {failed} failed, {rate / 1e6:.2f} M periods/s",
+            )
+
+
 @cli.command()
 @click.argument("sweep_file", metavar="SWEEP.yaml")
 @click.option(
@@ -231,18 +302,27 @@ def compare(scenario, names, replications, first_seed, jobs, overrides, out_dir,
     default=None,
     help="Parallel runs in local processes (default: all cores).",
 )
+@_SCHEDULER
 @click.option("--out", "out_dir", default="results", show_default=True, metavar="DIR", help="Results folder.")
 @click.option("--fail-fast", is_flag=True, help="Stop at the first failing run (default: record it, go on).")
 @click.option(
     "--dry-run", is_flag=True, help="Print the run matrix and what is already complete; run nothing."
 )
-@click.option("--quiet", "-q", is_flag=True, help="No progress bar.")
-def sweep(sweep_file, jobs, out_dir, fail_fast, dry_run, quiet):
+@click.option(
+    "--progress",
+    "progress_mode",
+    type=click.Choice(["bar", "jsonl"]),
+    default="bar",
+    show_default=True,
+    help="Progress display: a bar, or a JSON line per finished run on stderr (for scripts).",
+)
+@click.option("--quiet", "-q", is_flag=True, help="No progress display.")
+def sweep(sweep_file, jobs, scheduler, out_dir, fail_fast, dry_run, progress_mode, quiet):
     """Run a parameter sweep: grid and zipped axes x strategies x seeds, resumable.
 
     The run matrix and every run's id (a hash of the resolved scenario, strategy, parameters and
     seed) are fixed before anything runs. Runs already complete in DIR are skipped; partial or
-    failed ones are run again.
+    failed ones are run again. The sweep file format is in docs/results.md.
     """
     import os
 
@@ -273,30 +353,10 @@ def sweep(sweep_file, jobs, out_dir, fail_fast, dry_run, quiet):
     folder = Path(out_dir) / "sweeps"
     folder.mkdir(parents=True, exist_ok=True)
     points.to_parquet(folder / f"{Path(sweep_file).stem}.parquet", index=False)
-    todo = len(runs) - status.count("complete")
     jobs = jobs or os.cpu_count() or 1
-    if quiet:
-        report = run_sweep(runs, out_dir, jobs, fail_fast)
-    else:
-        with Progress(
-            TextColumn("[bold]runs"),
-            BarColumn(),
-            MofNCompleteColumn(),
-            TextColumn("{task.fields[failed]}"),
-            TimeRemainingColumn(),
-            console=err,
-            transient=True,
-        ) as bar:
-            task = bar.add_task("", total=todo, failed="")
-
-            def progress(report):
-                bar.update(
-                    task,
-                    completed=len(report["done"]) + len(report["failed"]),
-                    failed=f"{len(report['failed'])} failed" if report["failed"] else "",
-                )
-
-            report = run_sweep(runs, out_dir, jobs, fail_fast, progress)
+    todo = len(runs) - status.count("complete")
+    with Campaign(todo, jobs, "quiet" if quiet else progress_mode) as campaign:
+        report = run_sweep(runs, out_dir, jobs, fail_fast, campaign.update, scheduler)
     out.print(
         f"done {len(report['done'])}, skipped {len(report['skipped'])} (complete), "
         f"failed {len(report['failed'])}"

@@ -43,6 +43,42 @@ def t_interval(values, confidence: float = 0.95) -> Interval:
     return Interval(mean, mean - half, mean + half)
 
 
+def map_unordered(fn, items: list, jobs: int = 1, scheduler: str | None = None):
+    """Yield ``fn(item)`` for every item as runs finish: in this process (``jobs`` 1), on a
+    local process pool, or on a Dask distributed cluster (``scheduler`` an address, or "local"
+    for a ``LocalCluster`` of ``jobs`` workers). Results do not depend on which."""
+    if scheduler is not None:
+        try:
+            from distributed import Client, LocalCluster, as_completed
+        except ImportError:
+            from relaysim.errors import RelaysimError
+
+            raise RelaysimError("a Dask scheduler needs the dask extra: pip install -e '.[dask]'") from None
+        local = scheduler == "local"
+        cluster = LocalCluster(n_workers=jobs, threads_per_worker=1, processes=True) if local else None
+        with Client(cluster if cluster is not None else scheduler) as client:
+            futures = [client.submit(fn, item, pure=False) for item in items]
+            for future in as_completed(futures):
+                yield future.result()
+        if cluster is not None:
+            cluster.close()
+        return
+    if jobs <= 1:
+        for item in items:
+            yield fn(item)
+        return
+    from concurrent.futures import as_completed as done
+
+    with ProcessPoolExecutor(max_workers=jobs) as pool:
+        futures = [pool.submit(fn, item) for item in items]
+        try:
+            for future in done(futures):
+                yield future.result()
+        finally:
+            for f in futures:
+                f.cancel()
+
+
 def _run_one(args) -> None:
     from relaysim.engine import simulate
 
@@ -57,19 +93,13 @@ def run_comparison(
     out_dir: str | Path,
     jobs: int = 1,
     progress=None,
+    scheduler: str | None = None,
 ) -> None:
     """Run every strategy on every seed into one results folder."""
     work = [(scenario.model_dump_json(), st, seed, str(out_dir)) for seed in seeds for st in strategies]
-    if jobs <= 1:
-        for item in work:
-            _run_one(item)
-            if progress is not None:
-                progress()
-        return
-    with ProcessPoolExecutor(max_workers=jobs) as pool:
-        for _ in pool.map(_run_one, work):
-            if progress is not None:
-                progress()
+    for _ in map_unordered(_run_one, work, jobs, scheduler):
+        if progress is not None:
+            progress()
 
 
 def compare_table(
@@ -220,31 +250,27 @@ def _sweep_one(args) -> tuple[str, str | None]:
 
 
 def run_sweep(
-    runs: list[PlannedRun], out_dir: str | Path, jobs: int = 1, fail_fast: bool = False, progress=None
+    runs: list[PlannedRun],
+    out_dir: str | Path,
+    jobs: int = 1,
+    fail_fast: bool = False,
+    progress=None,
+    scheduler: str | None = None,
 ) -> dict[str, list]:
     """Run what is not complete yet; returns ids ``{"done": [...], "skipped": [...],
-    "failed": [(id, error), ...]}``."""
+    "failed": [(id, error), ...]}``. ``progress(report, periods)`` is called after each run."""
     todo = [r for r in runs if run_status(out_dir, r) != "complete"]
     report: dict[str, list] = {"done": [], "skipped": [r.run_id for r in runs if r not in todo], "failed": []}
+    periods = {r.run_id: Scenario.model_validate_json(r.scenario_json).duration.control_periods for r in todo}
     work = [(r.run_id, r.scenario_json, r.strategy, r.seed, str(out_dir)) for r in todo]
-
-    def record(result) -> bool:
-        run_id, error = result
-        (report["failed"] if error else report["done"]).append((run_id, error) if error else run_id)
-        if progress is not None:
-            progress(report)
-        return bool(error) and fail_fast
-
-    if jobs <= 1:
-        for item in work:
-            if record(_sweep_one(item)):
+    results = map_unordered(_sweep_one, work, jobs, scheduler)
+    try:
+        for run_id, error in results:
+            (report["failed"] if error else report["done"]).append((run_id, error) if error else run_id)
+            if progress is not None:
+                progress(report, periods[run_id])
+            if error and fail_fast:
                 break
-        return report
-    with ProcessPoolExecutor(max_workers=jobs) as pool:
-        futures = [pool.submit(_sweep_one, item) for item in work]
-        for future in futures:
-            if record(future.result()):
-                for f in futures:
-                    f.cancel()
-                break
+    finally:
+        results.close()
     return report

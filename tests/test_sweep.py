@@ -143,3 +143,28 @@ def test_resume_after_killing_the_sweep_mid_run(tmp_path):
     assert all(run_status(tmp_path / "o", r) == "complete" for r in runs)
     trace = pd.read_parquet(tmp_path / "o" / "trace")
     assert len(trace) == 6 * 60000 // 10 and not trace.duplicated(["seed", "tick"]).any()
+
+
+@pytest.mark.slow
+def test_a_dask_local_cluster_gives_the_same_bytes(sweep_file, tmp_path):
+    pytest.importorskip("distributed")  # the [dask] extra, part of [test]
+    for args in (["--jobs", "1"], ["--scheduler", "local", "--jobs", "2"]):
+        out = tmp_path / ("dask" if "--scheduler" in args else "local")
+        r = invoke(sweep_file, "--out", out, "-q", *args)
+        assert r.exit_code == 0, r.output
+    files = sorted(
+        p.relative_to(tmp_path / "local") for p in (tmp_path / "local" / "trace").rglob("*.parquet")
+    )
+    assert files and all(
+        (tmp_path / "local" / f).read_bytes() == (tmp_path / "dask" / f).read_bytes() for f in files
+    )
+
+
+def test_jsonl_progress(sweep_file, tmp_path):
+    r = CliRunner().invoke(
+        cli, ["sweep", str(sweep_file), "--out", str(tmp_path / "o"), "--jobs", "1", "--progress", "jsonl"]
+    )
+    assert r.exit_code == 0, r.output
+    lines = [json.loads(x) for x in r.output.splitlines() if x.startswith("{")]
+    assert len(lines) == 16 and lines[-1]["done"] == 16 and lines[-1]["running"] == 0
+    assert all(line["periods_per_s"] > 0 for line in lines)
