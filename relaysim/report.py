@@ -128,23 +128,31 @@ def build_report(results: str | Path, out_dir: str | Path) -> Path:
     ax.legend(fontsize=8)
     save(fig, "advantage_ratio.png", f"Advantage ratio over time against {base} (cf. Fig. 12)")
 
-    # Fig. 13c-d: sum of CSI and its FFT.
+    # Fig. 13c-d: sum of CSI and its FFT, over the run after its first tenth (the transient).
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(11, 4))
     cycles = {}
-    for st in strategies:
+    for c, st in enumerate(strategies):
         g = one[one.strategy == st]
         a1.plot(g.time_s, g.sum_csi, lw=0.6, label=st)
-        x = g.sum_csi.to_numpy() - g.sum_csi.mean()
-        dt = float(np.median(np.diff(g.time_s))) if len(g) > 1 else 1.0
+        steady = g[g.time_s >= g.time_s.min() + 0.1 * (g.time_s.max() - g.time_s.min())]
+        x = steady.sum_csi.to_numpy() - steady.sum_csi.mean()
+        dt = float(np.median(np.diff(steady.time_s))) if len(steady) > 1 else 1.0
         power = np.abs(np.fft.rfft(x)) ** 2
         freqs = np.fft.rfftfreq(len(x), dt)
-        a2.semilogy(freqs[1:], power[1:], lw=0.6, label=st)
-        cycles[st] = dominant_cycle_s(g.time_s.to_numpy(), g.sum_csi.to_numpy())
+        color = f"C{c}"
+        a2.loglog(freqs[1:], power[1:], lw=0.6, label=st, color=color)
+        cycles[st] = dominant_cycle_s(steady.time_s.to_numpy(), steady.sum_csi.to_numpy())
+        a2.axvline(1.0 / cycles[st], color=color, ls=":", lw=1)
     a1.set(xlabel="time (s)", ylabel="sum of CSI", title="sum of CSI")
-    a2.set(xlabel="frequency (Hz)", ylabel="power", title="FFT of the sum of CSI")
+    a2.set(xlabel="frequency (Hz)", ylabel="power", title="FFT of the sum of CSI (after the first tenth)")
     a1.legend(fontsize=8)
+    a2.legend(fontsize=8)
     caption = "; ".join(f"{st}: dominant cycle {c:,.1f} s" for st, c in cycles.items())
-    save(fig, "sum_csi_fft.png", f"Sum of CSI over time and its FFT (cf. Fig. 13c-d). {caption}")
+    save(
+        fig,
+        "sum_csi_fft.png",
+        f"Sum of CSI over time and its FFT, dotted: dominant cycle (cf. Fig. 13c-d). {caption}",
+    )
 
     # Fig. 14: mean throughput per scenario (e.g. different weights).
     table = r.summary.groupby(["scenario", "strategy"]).mean_throughput_bps.mean().unstack("strategy")
