@@ -31,7 +31,8 @@ for folder, scen, strats in [
         g = tr[tr.strategy == st]
         w = g[(g.tick >= 560000) & (g.tick < 3360000)] if scen.startswith("paper-s2") else g
         cycle = dominant_cycle_s(w.time_s.to_numpy(), w.sum_csi.to_numpy())
-        print(f"  {st}: dominant cycle of sum CSI (window {w.time_s.min():.0f}-{w.time_s.max():.0f} s): {cycle:.1f} s")
+        span = f"{w.time_s.min():.0f}-{w.time_s.max():.0f} s"
+        print(f"  {st}: dominant cycle of sum CSI (window {span}): {cycle:.1f} s")
     # advantage over time: cumulative share at quarters
     wide = tr.pivot_table(index="time_s", columns="strategy", values="throughput_bps")
     adv = (wide[strats[1]] > wide[strats[0]]).astype(float).expanding().mean()
