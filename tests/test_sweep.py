@@ -168,3 +168,18 @@ def test_jsonl_progress(sweep_file, tmp_path):
     lines = [json.loads(x) for x in r.output.splitlines() if x.startswith("{")]
     assert len(lines) == 16 and lines[-1]["done"] == 16 and lines[-1]["running"] == 0
     assert all(line["periods_per_s"] > 0 for line in lines)
+
+
+def test_bad_sweep_files_are_one_line(tmp_path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("base: base.yaml\nstrategies: [capf]\ngird: {}\n")
+    r = invoke(bad)
+    assert r.exit_code == 1 and "unknown sweep key 'gird'; did you mean 'grid'?" in r.output
+    r = invoke(tmp_path / "missing.yaml")
+    assert r.exit_code == 1 and "no such sweep file" in r.output
+    (tmp_path / "z.yaml").write_text(
+        "base: base.yaml\nstrategies: [capf]\nzip: {seed: [1, 2], relay.speed_mps: [20]}\n"
+    )
+    (tmp_path / "base.yaml").write_text(yaml.safe_dump(TINY))
+    r = invoke(tmp_path / "z.yaml")
+    assert r.exit_code == 1 and "same length" in r.output
