@@ -150,17 +150,21 @@ class PlannedRun:
 
 def load_sweep(path: str | Path) -> tuple[dict, Path]:
     """The raw sweep document and its folder (``base`` is relative to it)."""
+    import difflib
+
     from relaysim.errors import ScenarioError
     from relaysim.scenario import read_yaml
 
     path = Path(path)
+    if not path.exists():
+        raise ScenarioError(f"{path}: no such sweep file")
     doc = read_yaml(path)
     allowed = {"base", "strategies", "replications", "seed", "set", "grid", "zip", "name"}
     unknown = sorted(set(doc) - allowed)
     if unknown:
-        raise ScenarioError(
-            f"{path}: unknown sweep key '{unknown[0]}'; valid keys: {', '.join(sorted(allowed))}"
-        )
+        near = difflib.get_close_matches(unknown[0], allowed, n=1)
+        hint = f"did you mean '{near[0]}'?" if near else f"valid keys: {', '.join(sorted(allowed))}"
+        raise ScenarioError(f"{path}: unknown sweep key '{unknown[0]}'; {hint}")
     for key in ("base", "strategies"):
         if key not in doc:
             raise ScenarioError(f"{path}: a sweep needs '{key}'")
