@@ -214,3 +214,77 @@ def slope(ns, values) -> float:
     x, y = np.log(np.asarray(ns, dtype=float)), np.log(np.asarray(values, dtype=float))
     ok = np.isfinite(y)
     return float(np.polyfit(x[ok], y[ok], 1)[0]) if ok.sum() >= 2 else float("nan")
+
+
+def complexity_report(ns: tuple[int, ...], decisions: int, out_dir: str, out, err) -> None:
+    """Run the complexity benchmark for every installed strategy; print tables to ``out``
+    (progress on ``err``) and write ``complexity.parquet`` and, with matplotlib, a PNG."""
+    from pathlib import Path
+
+    import pandas as pd
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
+    from rich.table import Table
+
+    from relaysim import registry
+    from relaysim.errors import ResultsError
+
+    rows = []
+    names = registry.available()
+    with Progress(
+        TextColumn("complexity"), BarColumn(), MofNCompleteColumn(), console=err, transient=True
+    ) as bar:
+        task = bar.add_task("", total=len(names) * len(ns))
+        for name in names:
+            for n in ns:
+                wall, evals = time_decisions(name, n, decisions)
+                rows.append({"strategy": name, "n_mission_uavs": n, "decision_s": wall, "evals": evals})
+                bar.advance(task)
+    df = pd.DataFrame(rows)
+    for column, title, fmt in (
+        ("decision_s", "wall time per decision (µs)", lambda v: f"{v * 1e6:,.0f}"),
+        ("evals", "objective evaluations per decision", lambda v: f"{v:,.0f}"),
+    ):
+        t = Table(title=f"relaysim bench --complexity: {title}, median of {decisions}")
+        t.add_column("strategy")
+        for n in ns:
+            t.add_column(f"n={n}", justify="right")
+        t.add_column("slope", justify="right")
+        for name, g in df.groupby("strategy", sort=False):
+            g = g.sort_values("n_mission_uavs")
+            if g[column].isna().all():
+                continue
+            t.add_row(name, *(fmt(v) for v in g[column]), f"{slope(g.n_mission_uavs, g[column]):.2f}")
+        out.print(t)
+    out.print("slope: fitted log-log slope against n (0 = O(1), 1 = O(n), 2 = O(n^2))")
+    folder = Path(out_dir) / "complexity"
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        df.to_parquet(folder / "complexity.parquet", index=False)
+    except OSError as exc:
+        raise ResultsError(f"cannot write {folder}: {exc}") from None
+    out.print(f"written: {folder / 'complexity.parquet'}", soft_wrap=True)
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        out.print("no PNG: matplotlib is not installed (pip install -e '.[report]')")
+        return
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4))
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for c, (name, g) in enumerate(df.groupby("strategy", sort=False)):
+        g = g.sort_values("n_mission_uavs")
+        style = {"marker": "o", "label": name, "color": colors[c % len(colors)]}
+        axes[0].loglog(g.n_mission_uavs, g.decision_s * 1e6, **style)
+        if g.evals.notna().any():
+            axes[1].loglog(g.n_mission_uavs, g.evals, **style)
+    axes[0].set(xlabel="mission UAVs n", ylabel="wall time per decision (µs)", title="decision time")
+    axes[1].set(xlabel="mission UAVs n", ylabel="objective evaluations", title="evaluations per decision")
+    for ax in axes:
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(folder / "complexity.png", dpi=120)
+    plt.close(fig)
+    out.print(f"written: {folder / 'complexity.png'}", soft_wrap=True)

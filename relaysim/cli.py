@@ -237,62 +237,6 @@ def compare(scenario, names, replications, first_seed, jobs, scheduler, override
     out.print(f"results: {out_dir}/ (comparison table: {folder / (s.name + '.parquet')})", soft_wrap=True)
 
 
-class Campaign:
-    """Progress of many runs: a rich bar (done / running / failed, periods per second, ETA), a
-    JSON line per finished run (``--progress jsonl``), or nothing (``--quiet``)."""
-
-    def __init__(self, total: int, jobs: int, mode: str) -> None:
-        self.total, self.jobs, self.mode = total, jobs, mode
-        self.started = time.perf_counter()
-        self.periods = 0
-        self.bar = None
-
-    def __enter__(self):
-        if self.mode == "bar":
-            columns = (
-                TextColumn("[bold]runs"),
-                BarColumn(),
-                MofNCompleteColumn(),
-                TextColumn("{task.fields[state]}"),
-                TimeRemainingColumn(),
-            )
-            self.bar = Progress(*columns, console=err, transient=True)
-            self.bar.__enter__()
-            self.task = self.bar.add_task("", total=self.total, state="")
-        return self
-
-    def __exit__(self, *exc):
-        if self.bar is not None:
-            self.bar.__exit__(*exc)
-
-    def update(self, report, periods: int) -> None:
-        self.periods += periods
-        done, failed = len(report["done"]), len(report["failed"])
-        elapsed = time.perf_counter() - self.started
-        rate = self.periods / elapsed if elapsed > 0 else 0.0
-        running = min(self.jobs, self.total - done - failed)
-        if self.mode == "jsonl":
-            click.echo(
-                json.dumps(
-                    {
-                        "done": done,
-                        "failed": failed,
-                        "running": running,
-                        "total": self.total,
-                        "periods_per_s": round(rate),
-                        "elapsed_s": round(elapsed, 3),
-                    }
-                ),
-                err=True,
-            )
-        elif self.bar is not None:
-            self.bar.update(
-                self.task,
-                completed=done + failed,
-                state=f"{running} running, {failed} failed, {rate / 1e6:.2f} M periods/s",
-            )
-
-
 @cli.command()
 @click.argument("sweep_file", metavar="SWEEP.yaml")
 @click.option(
@@ -355,7 +299,9 @@ def sweep(sweep_file, jobs, scheduler, out_dir, fail_fast, dry_run, progress_mod
     points.to_parquet(folder / f"{Path(sweep_file).stem}.parquet", index=False)
     jobs = jobs or os.cpu_count() or 1
     todo = len(runs) - status.count("complete")
-    with Campaign(todo, jobs, "quiet" if quiet else progress_mode) as campaign:
+    from relaysim.progress import Campaign
+
+    with Campaign(todo, jobs, "quiet" if quiet else progress_mode, err) as campaign:
         report = run_sweep(runs, out_dir, jobs, fail_fast, campaign.update, scheduler)
     out.print(
         f"done {len(report['done'])}, skipped {len(report['skipped'])} (complete), "
@@ -468,7 +414,9 @@ def bench(
     from relaysim.bench import child_run, start_times, time_floor, time_runs
 
     if complexity:
-        _complexity(tuple(int(x) for x in ns.split(",")), decisions, out_dir)
+        from relaysim.bench import complexity_report
+
+        complexity_report(tuple(int(x) for x in ns.split(",")), decisions, out_dir, out, err)
         return
     chosen = tuple(n.strip() for n in names.split(",") if n.strip())
     rows = []
@@ -537,75 +485,6 @@ def bench(
             f"peak RSS, capf (auto mode): {small:.0f} MB at {third:,} periods, "
             f"{big:.0f} MB at {memory_periods:,} periods"
         )
-
-
-def _complexity(ns: tuple[int, ...], decisions: int, out_dir: str) -> None:
-    import pandas as pd
-
-    from relaysim import registry
-    from relaysim.bench import slope, time_decisions
-    from relaysim.errors import ResultsError
-
-    rows = []
-    names = registry.available()
-    with Progress(
-        TextColumn("complexity"), BarColumn(), MofNCompleteColumn(), console=err, transient=True
-    ) as bar:
-        task = bar.add_task("", total=len(names) * len(ns))
-        for name in names:
-            for n in ns:
-                wall, evals = time_decisions(name, n, decisions)
-                rows.append({"strategy": name, "n_mission_uavs": n, "decision_s": wall, "evals": evals})
-                bar.advance(task)
-    df = pd.DataFrame(rows)
-    for column, title, fmt in (
-        ("decision_s", "wall time per decision (µs)", lambda v: f"{v * 1e6:,.0f}"),
-        ("evals", "objective evaluations per decision", lambda v: f"{v:,.0f}"),
-    ):
-        t = Table(title=f"relaysim bench --complexity: {title}, median of {decisions}")
-        t.add_column("strategy")
-        for n in ns:
-            t.add_column(f"n={n}", justify="right")
-        t.add_column("slope", justify="right")
-        for name, g in df.groupby("strategy", sort=False):
-            g = g.sort_values("n_mission_uavs")
-            if g[column].isna().all():
-                continue
-            t.add_row(name, *(fmt(v) for v in g[column]), f"{slope(g.n_mission_uavs, g[column]):.2f}")
-        out.print(t)
-    out.print("slope: fitted log-log slope against n (0 = O(1), 1 = O(n), 2 = O(n^2))")
-    folder = Path(out_dir) / "complexity"
-    try:
-        folder.mkdir(parents=True, exist_ok=True)
-        df.to_parquet(folder / "complexity.parquet", index=False)
-    except OSError as exc:
-        raise ResultsError(f"cannot write {folder}: {exc}") from None
-    out.print(f"written: {folder / 'complexity.parquet'}", soft_wrap=True)
-    try:
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-    except ImportError:
-        out.print("no PNG: matplotlib is not installed (pip install -e '.[report]')")
-        return
-    fig, axes = plt.subplots(1, 2, figsize=(10, 4))
-    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
-    for c, (name, g) in enumerate(df.groupby("strategy", sort=False)):
-        g = g.sort_values("n_mission_uavs")
-        style = {"marker": "o", "label": name, "color": colors[c % len(colors)]}
-        axes[0].loglog(g.n_mission_uavs, g.decision_s * 1e6, **style)
-        if g.evals.notna().any():
-            axes[1].loglog(g.n_mission_uavs, g.evals, **style)
-    axes[0].set(xlabel="mission UAVs n", ylabel="wall time per decision (µs)", title="decision time")
-    axes[1].set(xlabel="mission UAVs n", ylabel="objective evaluations", title="evaluations per decision")
-    for ax in axes:
-        ax.grid(True, which="both", alpha=0.3)
-        ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(folder / "complexity.png", dpi=120)
-    plt.close(fig)
-    out.print(f"written: {folder / 'complexity.png'}", soft_wrap=True)
 
 
 @cli.command()
