@@ -1,5 +1,6 @@
-"""``relaysim bench``: time the control loop in event and fused mode against a bare floor, and
-measure start-up and peak memory.
+"""``relaysim bench``: time the control loop in event and fused mode against a bare floor,
+measure start-up and peak memory, and (``--complexity``) time per decision against the number
+of mission UAVs.
 
 Timings are wall-clock medians over repeated runs in this process, after a warm-up run that
 compiles (or loads from the on-disk cache) every kernel, all measured in one process so ratios
