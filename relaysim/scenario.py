@@ -269,6 +269,8 @@ def load_scenario(path: str | Path, overrides: typing.Sequence[str] = ()) -> Sce
     """Read, override and validate a scenario file. Raises :class:`ScenarioError`."""
     path = Path(path)
     raw = resolve_extends(read_yaml(path), path)
+    if path.suffix == ".json":
+        raw.pop("derived", None)  # a run's stored scenario.json: re-run it exactly
     for item in overrides:
         apply_override(raw, item)
     return scenario_from_dict(raw, source=str(path))

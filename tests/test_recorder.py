@@ -143,3 +143,16 @@ def test_load_results_tidy_links(tiny, tmp_path):
     r = load_results(tmp_path)
     assert list(r.links.groupby("link").node.first()) == ["gs", "m1", "m2"]
     assert r.runs.status.tolist() == ["complete"]
+
+
+def test_a_run_can_be_rerun_exactly_from_its_stored_scenario(tiny, tmp_path):
+    from relaysim.scenario import load_scenario
+
+    simulate(tiny, strategy="capf", seed=8, out_dir=tmp_path / "a")
+    stored = tmp_path / "a" / "runs" / "scenario=tiny" / "strategy=capf" / "seed=8" / "scenario.json"
+    again = load_scenario(stored)
+    assert again.config_hash == json.loads(stored.read_text())["derived"]["config_hash"]
+    simulate(again, out_dir=tmp_path / "b")
+    part = "trace/scenario=tiny/strategy=capf/seed=8"
+    files = sorted((tmp_path / "a" / part).iterdir())
+    assert [f.read_bytes() for f in files] == [(tmp_path / "b" / part / f.name).read_bytes() for f in files]
