@@ -138,3 +138,10 @@ def test_default_run_through_the_console_script(tmp_path):
     assert result.returncode == 0, result.stderr
     assert "default / capf / seed 1" in result.stdout
     assert (tmp_path / "results" / "summary" / "scenario=default").is_dir()
+
+
+@pytest.mark.parametrize("mode", ["event", "fused"])
+def test_run_mode_option(tiny_file, tmp_path, mode):
+    result = CliRunner().invoke(cli, ["run", str(tiny_file), "--mode", mode, "--out", str(tmp_path)])
+    assert result.exit_code == 0, result.output
+    assert "mode" in result.output and pd.read_parquet(tmp_path / "summary")["mode"].tolist() == [mode]
