@@ -43,12 +43,27 @@ def cli() -> None:
     """
 
 
-_SCHEDULER = click.option(
-    "--scheduler",
-    metavar="ADDRESS",
-    help="Run on a Dask distributed cluster at ADDRESS ('local': a LocalCluster of --jobs workers); "
-    "needs the dask extra.",
-)
+def _SCHEDULER(f):
+    f = click.option(
+        "--executor",
+        type=click.Choice(["local", "dask"]),
+        default=None,
+        help="local: a process pool of --jobs workers (default); dask: a Dask cluster (--scheduler, or a "
+        "LocalCluster of --jobs workers).",
+    )(f)
+    return click.option(
+        "--scheduler",
+        metavar="ADDRESS",
+        help="Run on the Dask distributed cluster at ADDRESS ('local': a LocalCluster of --jobs workers); "
+        "needs the dask extra.",
+    )(f)
+
+
+def _scheduler(executor: str | None, scheduler: str | None) -> str | None:
+    """The Dask scheduler to use, if any, from --executor and --scheduler."""
+    if executor == "local" and scheduler:
+        raise click.UsageError("--scheduler runs on Dask; it does not go with --executor local")
+    return scheduler or ("local" if executor == "dask" else None)
 
 
 def _scenario_options(f):
@@ -169,7 +184,7 @@ def _print_summary(r, path) -> None:
 @_scenario_options
 @click.option("--out", "out_dir", default="results", show_default=True, metavar="DIR", help="Results folder.")
 @click.option("--quiet", "-q", is_flag=True, help="No progress bar.")
-def compare(scenario, names, replications, first_seed, jobs, scheduler, overrides, out_dir, quiet):
+def compare(scenario, names, replications, first_seed, jobs, scheduler, executor, overrides, out_dir, quiet):
     """Paired comparison: every strategy on the same seeds (common random numbers).
 
     Prints, per strategy, the mean throughput with a 95% confidence interval across
@@ -178,6 +193,7 @@ def compare(scenario, names, replications, first_seed, jobs, scheduler, override
     """
     import os
 
+    scheduler = _scheduler(executor, scheduler)
     from relaysim import registry
     from relaysim.experiment import compare_table, run_comparison
     from relaysim.scenario import find_scenario, load_scenario
@@ -261,7 +277,7 @@ def compare(scenario, names, replications, first_seed, jobs, scheduler, override
     help="Progress display: a bar, or a JSON line per finished run on stderr (for scripts).",
 )
 @click.option("--quiet", "-q", is_flag=True, help="No progress display.")
-def sweep(sweep_file, jobs, scheduler, out_dir, fail_fast, dry_run, progress_mode, quiet):
+def sweep(sweep_file, jobs, scheduler, executor, out_dir, fail_fast, dry_run, progress_mode, quiet):
     """Run a parameter sweep: grid and zipped axes x strategies x seeds, resumable.
 
     The run matrix and every run's id (a hash of the resolved scenario, strategy, parameters and
@@ -270,6 +286,7 @@ def sweep(sweep_file, jobs, scheduler, out_dir, fail_fast, dry_run, progress_mod
     """
     import os
 
+    scheduler = _scheduler(executor, scheduler)
     import pandas as pd
 
     from relaysim import registry

@@ -75,3 +75,31 @@ def test_compare_needs_two_known_strategies(tmp_path, tiny_file):
         cli, ["compare", str(tiny_file), "--strategies", "capf,nope", "--out", str(tmp_path)]
     )
     assert r.exit_code == 1 and "unknown strategy 'nope'" in r.output
+
+
+def test_compare_on_a_dask_local_cluster_matches(tmp_path, tiny_file):
+    pytest.importorskip("distributed")
+    _, local = compare(tmp_path, 1, tiny_file)
+    out = tmp_path / "dask"
+    r = CliRunner().invoke(
+        cli,
+        [
+            "compare",
+            str(tiny_file),
+            "--strategies",
+            "fixed,capf",
+            "-r",
+            "3",
+            "--executor",
+            "dask",
+            "--jobs",
+            "2",
+            "--out",
+            str(out),
+            "-q",
+        ],
+    )
+    assert r.exit_code == 0, r.output
+    pd.testing.assert_frame_equal(local, pd.read_parquet(out / "compare" / "tiny.parquet"))
+    bad = CliRunner().invoke(cli, ["compare", str(tiny_file), "--executor", "local", "--scheduler", "x:1"])
+    assert bad.exit_code == 2 and "does not go with --executor local" in bad.output
