@@ -102,22 +102,16 @@ def run_comparison(
             progress()
 
 
-def compare_table(
-    out_dir: str | Path, scenario_name: str, strategies: list[str], seeds: list[int]
-) -> pd.DataFrame:
-    """The comparison table (one row per strategy) from a results folder."""
-    summary = read_table(out_dir, "summary")
-    summary = summary[(summary.scenario == scenario_name) & summary.seed.isin(seeds)]
-    trace = read_table(out_dir, "trace", columns=["scenario", "strategy", "seed", "tick", "throughput_bps"])
-    trace = trace[(trace.scenario == scenario_name) & trace.seed.isin(seeds)]
+def paired_table(summary: pd.DataFrame, trace: pd.DataFrame, strategies: list[str]) -> pd.DataFrame:
+    """The comparison table (one row per strategy, gains against ``strategies[0]``) from the
+    summary and trace rows of one scenario."""
     per_seed = summary.pivot_table(index="seed", columns="strategy", values="mean_throughput_bps")
     base = strategies[0]
     wide = trace.pivot_table(index=["seed", "tick"], columns="strategy", values="throughput_bps")
     rows = []
     for st in strategies:
-        mean = t_interval(per_seed[st])
-        gain = t_interval(100.0 * (per_seed[st] - per_seed[base]) / per_seed[base])
-        advantage = float((wide[st] > wide[base]).mean())
+        mean = t_interval(per_seed[st].dropna())
+        gain = t_interval((100.0 * (per_seed[st] - per_seed[base]) / per_seed[base]).dropna())
         rows.append(
             {
                 "strategy": st,
@@ -128,10 +122,21 @@ def compare_table(
                 "gain_pct": gain.mean,
                 "gain_ci_low": gain.low,
                 "gain_ci_high": gain.high,
-                "advantage_ratio": advantage,
+                "advantage_ratio": float((wide[st] > wide[base]).mean()),
             }
         )
     return pd.DataFrame(rows)
+
+
+def compare_table(
+    out_dir: str | Path, scenario_name: str, strategies: list[str], seeds: list[int]
+) -> pd.DataFrame:
+    """:func:`paired_table` for one scenario and these seeds, read from a results folder."""
+    summary = read_table(out_dir, "summary")
+    summary = summary[(summary.scenario == scenario_name) & summary.seed.isin(seeds)]
+    trace = read_table(out_dir, "trace", columns=["scenario", "strategy", "seed", "tick", "throughput_bps"])
+    trace = trace[(trace.scenario == scenario_name) & trace.seed.isin(seeds)]
+    return paired_table(summary, trace, strategies)
 
 
 # Sweeps ----------------------------------------------------------------------------------------

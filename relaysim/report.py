@@ -17,7 +17,7 @@ import numpy as np
 import pandas as pd
 
 from relaysim.errors import RelaysimError, ResultsError
-from relaysim.experiment import t_interval
+from relaysim.experiment import paired_table
 from relaysim.results import load_results
 
 
@@ -32,16 +32,19 @@ def _pyplot():
     return plt
 
 
+def spectrum(t_s: np.ndarray, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(frequencies in Hz, power) of a uniformly sampled series, mean removed."""
+    x = np.asarray(values, dtype=float) - np.mean(values)
+    dt = float(np.median(np.diff(t_s))) if len(x) > 1 else 1.0
+    return np.fft.rfftfreq(len(x), dt), np.abs(np.fft.rfft(x)) ** 2
+
+
 def dominant_cycle_s(t_s: np.ndarray, values: np.ndarray) -> float:
     """Period (s) of the strongest non-zero frequency of a uniformly sampled series."""
-    x = np.asarray(values, dtype=float) - np.mean(values)
-    if len(x) < 4:
+    if len(values) < 4:
         return float("nan")
-    dt = float(np.median(np.diff(t_s)))
-    power = np.abs(np.fft.rfft(x)) ** 2
-    freqs = np.fft.rfftfreq(len(x), dt)
-    k = int(np.argmax(power[1:]) + 1)
-    return 1.0 / freqs[k]
+    freqs, power = spectrum(t_s, values)
+    return 1.0 / freqs[int(np.argmax(power[1:]) + 1)]
 
 
 def build_report(results: str | Path, out_dir: str | Path) -> Path:
@@ -99,16 +102,17 @@ def build_report(results: str | Path, out_dir: str | Path) -> Path:
     ax.legend(fontsize=8)
     save(fig, "throughput.png", "Instantaneous throughput of each strategy (cf. Figs. 11a, 13b, 15a)")
 
-    # Fig. 11b / 15b: mean throughput with intervals across seeds.
-    summ = r.summary[r.summary.scenario == main]
-    rows = []
-    for st in strategies:
-        ci = t_interval(summ[summ.strategy == st].mean_throughput_bps)
-        rows.append((st, ci))
+    # Fig. 11b / 15b: mean throughput with intervals across seeds (the comparison table's).
+    tables = {
+        scenario: paired_table(
+            s, trace[trace.scenario == scenario], [x for x in strategies if x in set(s.strategy)]
+        )
+        for scenario, s in r.summary.groupby("scenario")
+    }
+    t = tables[main]
     fig, ax = plt.subplots(figsize=(6, 4))
-    means = [ci.mean for _, ci in rows]
-    errs = [0 if np.isnan(ci.low) else ci.mean - ci.low for _, ci in rows]
-    ax.bar([st for st, _ in rows], means, yerr=errs, capsize=6, color="tab:blue")
+    errs = (t.mean_throughput_bps - t.ci_low).fillna(0.0)
+    ax.bar(t.strategy, t.mean_throughput_bps, yerr=errs, capsize=6, color="tab:blue")
     ax.set(ylabel="mean throughput (bit/s)", title=f"{main}: mean throughput, 95% CI over seeds")
     save(fig, "mean_throughput.png", "Mean throughput with 95 % intervals across seeds (cf. Figs. 11b, 15b)")
 
@@ -135,10 +139,7 @@ def build_report(results: str | Path, out_dir: str | Path) -> Path:
         g = one[one.strategy == st]
         a1.plot(g.time_s, g.sum_csi, lw=0.6, label=st)
         steady = g[g.time_s >= g.time_s.min() + 0.1 * (g.time_s.max() - g.time_s.min())]
-        x = steady.sum_csi.to_numpy() - steady.sum_csi.mean()
-        dt = float(np.median(np.diff(steady.time_s))) if len(steady) > 1 else 1.0
-        power = np.abs(np.fft.rfft(x)) ** 2
-        freqs = np.fft.rfftfreq(len(x), dt)
+        freqs, power = spectrum(steady.time_s.to_numpy(), steady.sum_csi.to_numpy())
         color = f"C{c}"
         a2.loglog(freqs[1:], power[1:], lw=0.6, label=st, color=color)
         cycles[st] = dominant_cycle_s(steady.time_s.to_numpy(), steady.sum_csi.to_numpy())
@@ -165,7 +166,7 @@ def build_report(results: str | Path, out_dir: str | Path) -> Path:
         "Mean throughput per scenario and strategy, e.g. equal vs unequal weights (cf. Fig. 14)",
     )
 
-    comparison = _comparison(r.summary, trace, strategies)
+    comparison = _comparison(tables)
     page = out / "index.html"
     page.write_text(_html(results, figures, comparison, cycles))
     return page
@@ -188,29 +189,28 @@ def _mission_paths(results, scenario: str) -> dict[str, np.ndarray]:
     return out
 
 
-def _comparison(summary: pd.DataFrame, trace: pd.DataFrame, strategies: list[str]) -> pd.DataFrame:
-    rows = []
-    for scenario, s in summary.groupby("scenario"):
-        per = s.pivot_table(index="seed", columns="strategy", values="mean_throughput_bps")
-        base = strategies[0] if strategies[0] in per.columns else per.columns[0]
-        wide = trace[trace.scenario == scenario].pivot_table(
-            index=["seed", "tick"], columns="strategy", values="throughput_bps"
-        )
-        for st in [x for x in strategies if x in per.columns]:
-            ci = t_interval(per[st].dropna())
-            gain = t_interval((100 * (per[st] - per[base]) / per[base]).dropna())
-            rows.append(
+def _comparison(tables: dict[str, pd.DataFrame]) -> pd.DataFrame:
+    """The per-scenario :func:`relaysim.experiment.paired_table` results, formatted for the page."""
+    out = []
+    for scenario, t in tables.items():
+        base = t.strategy.iloc[0]
+        out.append(
+            pd.DataFrame(
                 {
                     "scenario": scenario,
-                    "strategy": st,
-                    "seeds": int(per[st].count()),
-                    "mean (bit/s)": f"{ci.mean:.4f}",
-                    "95% CI": f"[{ci.low:.4f}, {ci.high:.4f}]",
-                    f"gain over {base} %": f"{gain.mean:+.2f} [{gain.low:+.2f}, {gain.high:+.2f}]",
-                    "advantage ratio": f"{(wide[st] > wide[base]).mean():.3f}",
+                    "strategy": t.strategy,
+                    "seeds": t.replications,
+                    "mean (bit/s)": t.mean_throughput_bps.map("{:.4f}".format),
+                    "95% CI": [f"[{lo:.4f}, {hi:.4f}]" for lo, hi in zip(t.ci_low, t.ci_high, strict=True)],
+                    f"gain over {base} %": [
+                        f"{g:+.2f} [{lo:+.2f}, {hi:+.2f}]"
+                        for g, lo, hi in zip(t.gain_pct, t.gain_ci_low, t.gain_ci_high, strict=True)
+                    ],
+                    "advantage ratio": t.advantage_ratio.map("{:.3f}".format),
                 }
             )
-    return pd.DataFrame(rows)
+        )
+    return pd.concat(out, ignore_index=True)
 
 
 def _html(results, figures, comparison: pd.DataFrame, cycles: dict) -> str:

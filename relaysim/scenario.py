@@ -22,7 +22,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_valida
 
 from relaysim.errors import ScenarioError
 from relaysim.kinematics import turn_rate_from_bank
-from relaysim.rates import NAMED_TABLES, RateTable
+from relaysim.rates import RateTable
 
 MAX_FILE_BYTES = 1_000_000
 MAX_NODES = 200_000  # expanded YAML nodes (defeats alias bombs)
@@ -498,7 +498,3 @@ def _model_of(annotation: Any, tag: str | None) -> Any:
                 return tagged[0]
         return models[0] if models else None
     return None
-
-
-def named_rate_tables() -> list[str]:
-    return sorted(NAMED_TABLES)
