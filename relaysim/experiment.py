@@ -178,6 +178,7 @@ def load_sweep(path: str | Path) -> tuple[dict, Path]:
 
 def plan_sweep(path: str | Path) -> list[PlannedRun]:
     """Expand a sweep file into its run matrix (grid x zipped rows x strategies x seeds)."""
+    import copy
     import hashlib
     import itertools
     import json
@@ -199,10 +200,11 @@ def plan_sweep(path: str | Path) -> list[PlannedRun]:
         strategies = [s.strip() for s in strategies.split(",")]
     replications = int(doc.get("replications", 1))
     runs = []
+    base = resolve_extends(read_yaml(base_path), base_path)
     for g in grid_rows:
         for z in zip_rows:
             point = {**g, **z}
-            raw = resolve_extends(read_yaml(base_path), base_path)
+            raw = copy.deepcopy(base)
             for item in doc.get("set", []):
                 apply_override(raw, item)
             for key, value in point.items():
