@@ -13,7 +13,7 @@ try:
 except PackageNotFoundError:  # pragma: no cover - running from a source tree
     __version__ = "0.0.0+unknown"
 
-__all__ = ["__version__", "load_results", "load_scenario", "simulate"]
+__all__ = ["KernelStrategy", "__version__", "kernel", "load_results", "load_scenario", "simulate"]
 
 
 def __getattr__(name: str):
@@ -26,6 +26,14 @@ def __getattr__(name: str):
         from relaysim.results import load_results
 
         return load_results
+    if name == "kernel":
+        from relaysim.compiled import kernel
+
+        return kernel
+    if name == "KernelStrategy":
+        from relaysim.strategy import KernelStrategy
+
+        return KernelStrategy
     if name == "load_scenario":
         from relaysim.scenario import load_scenario
 

@@ -4,9 +4,9 @@ of mission UAVs.
 
 Timings are wall-clock medians over repeated runs in this process, after a warm-up run that
 compiles (or loads from the on-disk cache) every kernel, all measured in one process so ratios
-compare like with like. The floor is the same per-period arithmetic (the same kernels) in one bare
-compiled loop: no SimPy, no stretches, no recording. Start-up and memory are measured in fresh
-processes, so they are not mixed with this process's state.
+compare like with like. The floor is fused mode's compiled stretch (the same period steps and
+decision kernel) over one block drawn beforehand: no SimPy, no blocks, no recording. Start-up
+and memory are measured in fresh processes, so they are not mixed with this process's state.
 """
 
 from __future__ import annotations
@@ -22,8 +22,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from relaysim import registry
-from relaysim.engine.run import make_context, simulate
-from relaysim.engine.world import World
+from relaysim.compiled import bind
+from relaysim.engine.period import run_stretch
+from relaysim.engine.run import build_world, make_context, simulate
 from relaysim.scenario import find_scenario, load_scenario
 
 
@@ -59,44 +60,24 @@ def time_runs(
 
 
 def time_floor(scenario: str, strategy: str, periods: int, repeat: int) -> Timing:
-    """Median nanoseconds per period of the bare compiled loop (positions and fading drawn
-    beforehand, perfect CSI, no recording)."""
-    from relaysim.engine.fused import loop_module
-
-    s = load_scenario(find_scenario(scenario))
-    world = World(s)
-    world.fill_block(0, periods)
-    start = world.relay.copy()
+    """Median nanoseconds per period of the floor: the compiled stretch of fused mode
+    (``relaysim.engine.period.run_stretch``, the same steps) over one block drawn beforehand,
+    with perfect CSI and no recording, and nothing around it: no SimPy, no blocks, no Parquet."""
+    s = load_scenario(
+        find_scenario(scenario),
+        [f"duration.control_periods={periods}", "csi.latency_s=0", f"record.every_periods={periods}"],
+    )
     samples = []
     for _ in range(repeat + 1):
-        world.relay[:] = start
         strat = registry.create(strategy, s.params_for(strategy))
-        strat.reset(make_context(s, world))
-        fused = strat.fused()
-        floor = loop_module(fused.kernel).floor_loop
-        turn = s.relay.max_turn_rate_rad_s
-        args = (
-            periods,
-            world.relay,
-            world.node_xy_block,
-            world.fade_block,
-            world.dz2,
-            world.chan_params,
-            world.links,
-            world.node_rep,
-            world.table,
-            np.ones(world.n_links, dtype=np.bool_),
-            fused.params,
-            fused.info.array,
-            np.inf if turn is None else turn * s.control_period_s,
-            s.relay.speed_mps * s.control_period_s,
-            s.channel.range_m,
-            world.dt_us,
-        )
+        strat.reset(make_context(s))
+        world, _ = build_world(s, strat, strategy, "fused")
+        world.fill_block(0, periods)
+        run = bind(run_stretch, world.state, 0, 0, False, False)
         started = time.perf_counter()
-        floor(*args)
+        run(world.state, 0, periods, False, False)
         samples.append((time.perf_counter() - started) / periods * 1e9)
-    return Timing(strategy, "floor", periods, samples[1:])  # the first call compiles
+    return Timing(strategy, "floor", periods, samples[1:])  # the first call may compile
 
 
 _CHILD = """
@@ -198,8 +179,7 @@ def time_decisions(strategy: str, n: int, decisions: int) -> tuple[float, float]
     except (TypeError, ValueError):  # not a periodic planner: it decides every call anyway
         strat = factory()
     obs = observations_for(s, decisions + 1, seed=n)
-    world = World(s)
-    strat.reset(make_context(s, world))
+    strat.reset(make_context(s))
     strat.decide(obs[0])  # compiles or loads kernels
     times, evals = [], []
     for o in obs[1:]:

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from relaysim._jit import kernel
+from relaysim.compiled import kernel
 
 BOLTZMANN_J_K = 1.380649e-23
 SPEED_OF_LIGHT_MPS = 299_792_458.0

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 
-from relaysim._jit import kernel
+from relaysim.compiled import kernel
 
 STANDARD_GRAVITY_MPS2 = 9.80665
 

@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from relaysim._jit import kernel
+from relaysim.compiled import kernel
 
 
 @kernel

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from relaysim._jit import kernel
+from relaysim.compiled import kernel
 
 #: Named tables. Thresholds are the paper's (1.8, 3.6, 7.2); the rates are our assumption.
 NAMED_TABLES: dict[str, tuple[tuple[float, ...], tuple[float, ...]]] = {

@@ -30,7 +30,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from relaysim.engine.kernels import LINK_COLUMNS, TRACE_BASE
+from relaysim.columns import LINK_COLUMNS, TRACE_BASE
 from relaysim.errors import ResultsError
 
 SCHEMA_VERSION = 1

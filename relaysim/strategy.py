@@ -16,7 +16,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass
 from types import MappingProxyType
-from typing import ClassVar, NamedTuple, Protocol, runtime_checkable
+from typing import Any, ClassVar, NamedTuple, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -114,17 +114,73 @@ class InfoBuffer(Mapping[str, float]):
 class FusedDecide(NamedTuple):
     """What a strategy offers for fused mode (optional): a compiled decision kernel.
 
-    ``kernel`` is a module-level numba function (``relaysim._jit.kernel``) with the signature
-    ``kernel(time_s, relay_xy, heading, node_xy, csi, csi_time_s, rates_bps, throughput_bps,
-    prev_throughput_bps, params, info) -> (dx, dy)``: the Observation's fields, the strategy's
-    constants ``params`` (a float64 array) and ``info``, the array of its :class:`InfoBuffer`,
-    which the kernel fills. It must compute exactly what ``decide`` computes (call the same
-    kernel from both), so fused and event mode give identical results.
+    ``kernel`` is a module-level function decorated with :func:`relaysim.kernel` with the
+    signature ``kernel(time_s, relay_xy, heading, node_xy, csi, csi_time_s, rates_bps,
+    throughput_bps, prev_throughput_bps, params, info) -> (dx, dy)``: the Observation's fields
+    (floats and float64 arrays), the strategy's constants ``params`` (a float64 array) and
+    ``info``, the array of its :class:`InfoBuffer`, which the kernel fills. It must compute
+    exactly what ``decide`` computes; :class:`KernelStrategy` makes that so by construction, and
+    ``relaysim.testing.check_strategy`` runs both modes and compares. A kernel that breaks the
+    contract is rejected when a run starts, with one line saying what to fix.
     """
 
     kernel: object
     params: np.ndarray
     info: InfoBuffer
+
+
+class KernelStrategy:
+    """Base class for a strategy whose decision is one compiled kernel.
+
+    ``decide`` calls the kernel with the observation and ``fused`` hands the same kernel to the
+    compiled loop, so event and fused mode cannot disagree. A subclass sets ``name``, ``kernel``
+    (see :class:`FusedDecide`) and ``info_keys``, and implements ``setup(ctx)`` returning the
+    kernel's ``params`` (override ``keys(ctx)`` when the info keys depend on the run)::
+
+        class Eastward(KernelStrategy):
+            name = "eastward"
+            kernel = fly_east          # a module-level @relaysim.kernel function
+            info_keys = ("gain",)
+
+            def setup(self, ctx):
+                return np.array([1.0])
+    """
+
+    name: ClassVar[str]
+    kernel: ClassVar[Any]
+    info_keys: ClassVar[tuple[str, ...]] = ()
+
+    def setup(self, ctx: StrategyContext) -> np.ndarray:
+        """The kernel's ``params`` for this run (default: none)."""
+        return np.zeros(0)
+
+    def keys(self, ctx: StrategyContext) -> tuple[str, ...]:
+        """The info keys the kernel fills, in order (default: ``info_keys``)."""
+        return tuple(self.info_keys)
+
+    def reset(self, ctx: StrategyContext) -> None:
+        self._params = np.ascontiguousarray(self.setup(ctx), dtype=np.float64)
+        self._info = InfoBuffer(self.keys(ctx))
+        self._kernel = type(self).kernel
+
+    def decide(self, obs: Observation) -> Decision:
+        dx, dy = self._kernel(
+            obs.time_s,
+            obs.relay_xy,
+            obs.heading,
+            obs.node_xy,
+            obs.csi,
+            obs.csi_time_s,
+            obs.rates_bps,
+            obs.throughput_bps,
+            obs.prev_throughput_bps,
+            self._params,
+            self._info.array,
+        )
+        return Decision((dx, dy), self._info)
+
+    def fused(self) -> FusedDecide:
+        return FusedDecide(type(self).kernel, self._params, self._info)
 
 
 @runtime_checkable

@@ -132,7 +132,7 @@ def _decisions(factory, params, s: Scenario, count: int, problems: list[str]) ->
             problems.append(f"has no {attr}() method")
     if problems:
         return []
-    ctx = make_context(s, World(s))
+    ctx = make_context(s)
     try:
         strategy.reset(ctx)
     except Exception as exc:  # noqa: BLE001

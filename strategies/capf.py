@@ -15,8 +15,8 @@ from typing import ClassVar
 
 import numpy as np
 
-from relaysim._jit import kernel
-from relaysim.strategy import Decision, FusedDecide, InfoBuffer, Observation, StrategyContext
+from relaysim.compiled import kernel
+from relaysim.strategy import KernelStrategy, StrategyContext
 
 #: Codes recorded as ``info.rule``: which branch of Algorithm 1 decided.
 RULE_THROUGHPUT_FELL = 0  # psi_k < psi_k-1: follow f_sum (line 6)
@@ -129,7 +129,7 @@ def capf_fused(
     params: np.ndarray,
     info: np.ndarray,
 ) -> tuple[float, float]:
-    """Fused-mode entry (relaysim.strategy.FusedDecide): params = [delta_min, inclusive, w...]."""
+    """The decision kernel (relaysim.strategy.FusedDecide): params = [delta_min, inclusive, w...]."""
     return capf_decide(
         relay_xy, heading, node_xy, csi, params, psi, prev_psi, params[0], params[1] != 0.0, info, 2, 0
     )
@@ -148,40 +148,21 @@ def resolve_delta_min(delta_min_deg: float | None, ctx: StrategyContext) -> floa
     return 0.5 * ctx.design_turn_rate_rad_s * ctx.control_period_s
 
 
-class Capf:
+class Capf(KernelStrategy):
     """Channel-aware potential field, Algorithm 1 exactly as written (fixed weights)."""
 
     name: ClassVar[str] = "capf"
+    kernel = capf_fused
+    info_keys = INFO_KEYS
 
     def __init__(self, delta_min_deg: float | None = None, angle_rule: str = ">=") -> None:
         if delta_min_deg is not None and not (delta_min_deg >= 0 and math.isfinite(delta_min_deg)):
             raise ValueError(f"delta_min_deg must be a non-negative number, got {delta_min_deg}")
         self.delta_min_deg = delta_min_deg
         self._inclusive = parse_angle_rule(angle_rule)
-        self._delta_min = 0.0
-        self._weights = np.ones(1)
-        self._info = InfoBuffer(INFO_KEYS)
 
-    def reset(self, ctx: StrategyContext) -> None:
-        self._delta_min = resolve_delta_min(self.delta_min_deg, ctx)
-        self._weights = np.array(ctx.weights, dtype=np.float64)
-        self._info = InfoBuffer(INFO_KEYS)
-
-    def decide(self, obs: Observation) -> Decision:
-        direction = capf_decide(
-            obs.relay_xy,
-            obs.heading,
-            obs.node_xy,
-            obs.csi,
-            self._weights,
-            obs.throughput_bps,
-            obs.prev_throughput_bps,
-            self._delta_min,
-            self._inclusive,
-            self._info.array,
+    def setup(self, ctx: StrategyContext) -> np.ndarray:
+        delta_min = resolve_delta_min(self.delta_min_deg, ctx)
+        return np.concatenate(
+            ([delta_min, float(self._inclusive)], np.asarray(ctx.weights, dtype=np.float64))
         )
-        return Decision(direction, self._info)
-
-    def fused(self) -> FusedDecide:
-        params = np.concatenate(([self._delta_min, float(self._inclusive)], self._weights))
-        return FusedDecide(capf_fused, params, self._info)

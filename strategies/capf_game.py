@@ -14,8 +14,8 @@ from typing import ClassVar
 
 import numpy as np
 
-from relaysim._jit import kernel
-from relaysim.strategy import Decision, FusedDecide, InfoBuffer, Observation, StrategyContext
+from relaysim.compiled import kernel
+from relaysim.strategy import KernelStrategy, StrategyContext
 from strategies.capf import H_FLOOR, INFO_KEYS, capf_decide, parse_angle_rule, resolve_delta_min
 
 
@@ -77,17 +77,18 @@ def game_fused(
     params: np.ndarray,
     info: np.ndarray,
 ) -> tuple[float, float]:
-    """Fused-mode entry (relaysim.strategy.FusedDecide): params = [max_weight, delta_min,
+    """The decision kernel (relaysim.strategy.FusedDecide): params = [max_weight, delta_min,
     inclusive]."""
     return game_decide(
         relay_xy, heading, node_xy, csi, rates, params[0], psi, prev_psi, params[1], params[2] != 0.0, info
     )
 
 
-class CapfGame:
+class CapfGame(KernelStrategy):
     """CAPF with eq. 14 weights recomputed every period (Algorithm 2)."""
 
     name: ClassVar[str] = "capf-game"
+    kernel = game_fused
 
     def __init__(
         self, delta_min_deg: float | None = None, angle_rule: str = ">=", max_weight: float = 1e6
@@ -99,30 +100,11 @@ class CapfGame:
         self.delta_min_deg = delta_min_deg
         self.max_weight = float(max_weight)
         self._inclusive = parse_angle_rule(angle_rule)
-        self._delta_min = 0.0
-        self._info = InfoBuffer(())
 
-    def reset(self, ctx: StrategyContext) -> None:
-        self._delta_min = resolve_delta_min(self.delta_min_deg, ctx)
+    def setup(self, ctx: StrategyContext) -> np.ndarray:
+        delta_min = resolve_delta_min(self.delta_min_deg, ctx)
+        return np.array([self.max_weight, delta_min, float(self._inclusive)])
+
+    def keys(self, ctx: StrategyContext) -> tuple[str, ...]:
         weights = tuple(f"w_{i}" for i in range(len(ctx.node_ids)))
-        self._info = InfoBuffer((*weights, *INFO_KEYS, "best_link"))
-
-    def decide(self, obs: Observation) -> Decision:
-        direction = game_decide(
-            obs.relay_xy,
-            obs.heading,
-            obs.node_xy,
-            obs.csi,
-            obs.rates_bps,
-            self.max_weight,
-            obs.throughput_bps,
-            obs.prev_throughput_bps,
-            self._delta_min,
-            self._inclusive,
-            self._info.array,
-        )
-        return Decision(direction, self._info)
-
-    def fused(self) -> FusedDecide:
-        params = np.array([self.max_weight, self._delta_min, float(self._inclusive)])
-        return FusedDecide(game_fused, params, self._info)
+        return (*weights, *INFO_KEYS, "best_link")

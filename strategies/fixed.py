@@ -12,8 +12,8 @@ from typing import ClassVar
 
 import numpy as np
 
-from relaysim._jit import kernel
-from relaysim.strategy import Decision, FusedDecide, InfoBuffer, Observation, StrategyContext
+from relaysim.compiled import kernel
+from relaysim.strategy import KernelStrategy, StrategyContext
 
 
 @kernel
@@ -53,17 +53,19 @@ def fixed_fused(
     params: np.ndarray,
     info: np.ndarray,
 ) -> tuple[float, float]:
-    """Fused-mode entry (relaysim.strategy.FusedDecide): params = [cx, cy, radius, sign, gain]."""
+    """The decision kernel (relaysim.strategy.FusedDecide): params = [cx, cy, radius, sign, gain]."""
     dx, dy, info[0] = orbit_direction(
         relay_xy, heading, params[0], params[1], params[2], params[3], params[4]
     )
     return dx, dy
 
 
-class FixedCruise:
+class FixedCruise(KernelStrategy):
     """Orbit a fixed circle (default: centred on the relay's start, 5 km radius)."""
 
     name: ClassVar[str] = "fixed"
+    kernel = fixed_fused
+    info_keys = ("radial_error_m",)
 
     def __init__(
         self,
@@ -80,20 +82,9 @@ class FixedCruise:
             raise ValueError(f"convergence_gain must be a positive number, got {convergence_gain}")
         self.convergence_gain = float(convergence_gain)
         self._sign = -1.0 if clockwise else 1.0
-        self._cx = self._cy = 0.0
-        self._info = InfoBuffer(("radial_error_m",))
 
-    def reset(self, ctx: StrategyContext) -> None:
+    def setup(self, ctx: StrategyContext) -> np.ndarray:
         center = ctx.relay_start_xy_m if self.center_xy_m is None else self.center_xy_m
-        self._cx, self._cy = float(center[0]), float(center[1])
-        self._info = InfoBuffer(("radial_error_m",))
-
-    def decide(self, obs: Observation) -> Decision:
-        dx, dy, self._info.array[0] = orbit_direction(
-            obs.relay_xy, obs.heading, self._cx, self._cy, self.radius_m, self._sign, self.convergence_gain
+        return np.array(
+            [float(center[0]), float(center[1]), self.radius_m, self._sign, self.convergence_gain]
         )
-        return Decision((dx, dy), self._info)
-
-    def fused(self) -> FusedDecide:
-        params = np.array([self._cx, self._cy, self.radius_m, self._sign, self.convergence_gain])
-        return FusedDecide(fixed_fused, params, self._info)

@@ -9,7 +9,7 @@ import simpy
 
 from relaysim.channel import ChannelModel
 from relaysim.engine import simulate
-from relaysim.engine.processes import CONTROL, CSI, DELIVERY, MOTION, RECORD, At
+from relaysim.engine.processes import CONTROL, CSI, DELIVERY, MOTION, At
 from relaysim.engine.world import build_channel
 from relaysim.results import load_results
 from relaysim.scenario import apply_override, scenario_from_dict
@@ -30,10 +30,10 @@ def run(s, tmp_path, strategy=None, name="r"):
 def test_phases_fire_in_order_whatever_the_scheduling_order():
     env = simpy.Environment()
     fired = []
-    for phase in (RECORD, CONTROL, DELIVERY, CSI, MOTION):
+    for phase in (CONTROL, DELIVERY, CSI, MOTION):
         At(env, 10, phase).callbacks.append(lambda e, p=phase: fired.append(p))
     env.run()
-    assert fired == [MOTION, CSI, DELIVERY, CONTROL, RECORD]
+    assert fired == [MOTION, CSI, DELIVERY, CONTROL]
 
 
 def test_perfect_csi_is_measured_in_the_same_instant(tiny, tmp_path):

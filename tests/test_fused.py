@@ -60,7 +60,7 @@ def test_auto_picks_fused_for_builtins_and_says_why(tiny, tmp_path):
 
 PLUGIN = textwrap.dedent('''
     import math
-    from relaysim._jit import kernel
+    from relaysim.compiled import kernel
     from relaysim.strategy import Decision, FusedDecide, InfoBuffer
 
     class PythonOnly:

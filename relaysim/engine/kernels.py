@@ -1,9 +1,8 @@
-"""Per-period engine kernels, shared by event mode and the fused compiled loop.
+"""The model's pieces of a control period: report reception, sensing, accounting, flight and
+the record row. The order they run in is :mod:`relaysim.engine.period`'s alone.
 
-The engine keeps per-link quantities in one ``(ROWS, n+1)`` float array (rows named below) and
-the relay's position and heading in one small array, so a kernel takes one argument for each.
-Kernels called from Python every period take flat 1-D views and reshape them inside (free in
-compiled code): numba unboxes a 1-D array argument about three times faster than a 2-D one.
+Per-link quantities are rows of one ``(ROWS, n+1)`` array and the relay's position and heading
+slots of one small array (names in :mod:`relaysim.engine.state`).
 """
 
 from __future__ import annotations
@@ -12,18 +11,28 @@ import math
 
 import numpy as np
 
-from relaysim._jit import kernel
 from relaysim.channel import link_csi
+from relaysim.compiled import kernel
+from relaysim.engine.state import (
+    AGE,
+    CSI_REP,
+    CSI_TIME,
+    D_REP,
+    D_TRUE,
+    H_TRUE,
+    HX,
+    HY,
+    MODE,
+    RATE_SUM,
+    RATE_TRUE,
+    RATES_REP,
+    X0,
+    Y0,
+    X,
+    Y,
+)
 from relaysim.kinematics import steer
 from relaysim.rates import mode_of
-
-#: Rows of the per-link state array ``World.links`` (shape ``(ROWS, n+1)``). One packed array
-#: keeps numba dispatch cheap: a kernel takes it as one argument instead of ten.
-H_TRUE, D_TRUE, RATE_TRUE, RATE_SUM, CSI_REP, CSI_TIME, AGE, RATES_REP, MODE, D_REP = range(10)
-ROWS = 10
-#: Slots of the relay state array ``World.relay``: position, unit heading, and the position the
-#: latest period started from.
-X, Y, HX, HY, X0, Y0 = range(6)
 
 
 @kernel
@@ -81,63 +90,6 @@ def sense_at(
 
 
 @kernel
-def sense(
-    j: int,
-    relay: np.ndarray,
-    node_block: np.ndarray,
-    fade_block: np.ndarray,
-    dz2: np.ndarray,
-    chan: np.ndarray,
-    links: np.ndarray,
-) -> None:
-    """:func:`sense_at` row ``j`` of the current block; ``node_block``, ``fade_block`` and
-    ``links`` are flat views (for calls from Python)."""
-    n = dz2.shape[0]
-    L = links.reshape((ROWS, n))
-    sense_at(
-        relay,
-        node_block.reshape((-1, n, 2))[j],
-        fade_block.reshape((-1, n))[j],
-        dz2,
-        chan,
-        L[H_TRUE],
-        L[D_TRUE],
-    )
-
-
-@kernel
-def sense_and_receive(
-    j: int,
-    t_s: float,
-    relay: np.ndarray,
-    node_block: np.ndarray,
-    fade_block: np.ndarray,
-    dz2: np.ndarray,
-    chan: np.ndarray,
-    links: np.ndarray,
-    node_rep: np.ndarray,
-    table: np.ndarray,
-    received: np.ndarray,
-) -> tuple[float, int]:
-    """Perfect, instant CSI (the paper's assumption 2): measure at a tick and deliver at once.
-    Array arguments are flat views (see above)."""
-    n = dz2.shape[0]
-    sense(j, relay, node_block, fade_block, dz2, chan, links)
-    L = links.reshape((ROWS, n))
-    return receive(
-        t_s,
-        L[H_TRUE],
-        L[D_TRUE],
-        node_block.reshape((-1, n, 2))[j],
-        received,
-        L,
-        node_rep.reshape((n, 2)),
-        table.reshape((2, -1)),
-        chan[3],
-    )
-
-
-@kernel
 def advance(
     relay: np.ndarray,
     dx: float,
@@ -162,24 +114,6 @@ def advance(
 
 
 @kernel
-def fly(
-    relay: np.ndarray,
-    dx: float,
-    dy: float,
-    max_turn_rad: float,
-    step_m: float,
-    t_s: float,
-    links: np.ndarray,
-    table: np.ndarray,
-    range_m: float,
-) -> float:
-    """:func:`advance` with flat ``links`` and ``table`` views (for calls from Python)."""
-    return advance(
-        relay, dx, dy, max_turn_rad, step_m, t_s, links.reshape((ROWS, -1)), table.reshape((2, -1)), range_m
-    )
-
-
-@kernel
 def account(t_s: float, links: np.ndarray, table: np.ndarray, range_m: float) -> float:
     """One period's bookkeeping: the rates actually carried (the planned mode works if the true
     SNR reaches its lower bound and the link is within range), added to the per-link sums, and
@@ -200,27 +134,12 @@ def account(t_s: float, links: np.ndarray, table: np.ndarray, range_m: float) ->
 @kernel
 def row_sums(links: np.ndarray) -> tuple[float, float]:
     """(sum of true CSI, achieved throughput) of the current period, summed in link order."""
-    L = links.reshape((ROWS, -1))
     sum_h = 0.0
     sum_rate = 0.0
-    for i in range(L.shape[1]):
-        sum_h += L[H_TRUE, i]
-        sum_rate += L[RATE_TRUE, i]
+    for i in range(links.shape[1]):
+        sum_h += links[H_TRUE, i]
+        sum_rate += links[RATE_TRUE, i]
     return sum_h, sum_rate
-
-
-#: Columns of a recorded trace row before the strategy's info values, and of a link row.
-TRACE_BASE = (
-    "tick",
-    "time_s",
-    "relay_x_m",
-    "relay_y_m",
-    "heading_deg",
-    "throughput_bps",
-    "planned_throughput_bps",
-    "sum_csi",
-)
-LINK_COLUMNS = ("csi", "csi_reported", "rate_bps", "distance_m", "csi_age_s")
 
 
 @kernel
@@ -233,10 +152,10 @@ def record_row(
     trace_row: np.ndarray,
     link_rows: np.ndarray,
 ) -> None:
-    """Write the record of the period just decided: ``trace_row[:8]`` (see ``TRACE_BASE``; the
-    relay position is where the period started, the heading the one it flew) and ``link_rows``
-    (links x ``LINK_COLUMNS``)."""
-    L = links.reshape((ROWS, -1))
+    """Write the record of the period just decided: ``trace_row[:8]`` (see
+    ``relaysim.columns.TRACE_BASE``; the relay position is where the period started, the heading
+    the one it flew) and ``link_rows`` (links x ``LINK_COLUMNS``)."""
+    L = links
     sum_h, sum_rate = row_sums(links)
     trace_row[0] = tick
     trace_row[1] = t_s

@@ -3,49 +3,54 @@
 The clock counts integer microseconds. Events carry a *phase* as their SimPy priority, so at any
 instant they fire in this fixed order whatever order they were scheduled in:
 
-    MOTION (1) < CSI (2) < DELIVERY (3) < CONTROL (4) < RECORD (5)
+    MOTION (1) < CSI (2) < DELIVERY (3) < CONTROL (4)
 
 * motion: every block of control periods, advance mission UAVs along their paths and draw the
-  fading of every link for the block (vectorised);
-* CSI feedback: every CSI period, each node measures its CSI (true CSI times the log-normal
-  estimation error) and sends it with its position; the report arrives after the latency (a real
-  delayed event; at once when the latency is 0) unless it is lost;
-* control: every control period, the relay builds the observation, the strategy decides, the
-  relay turns and advances; achieved rates are accumulated for the summary;
-* record: every ``record.every_periods`` control periods, one trace row (and link rows).
+  fading of every link and the CSI error and loss for the block (vectorised);
+* CSI between ticks: when the CSI period is not a whole number of control periods, each CSI
+  instant that falls between two ticks is its own event (the relay part-way along a period);
+* delivery: a CSI report measured earlier reaches the relay (CSI latency);
+* control: the periods themselves, in *stretches*. Each stretch runs the steps of
+  :mod:`relaysim.engine.period` for every period up to the next instant at which one of the
+  events above needs Python (a new block, a delivery, a CSI instant between ticks): from Python
+  around the strategy's ``decide`` (event mode, :class:`PythonDecisions`) or in one compiled
+  call with the strategy's decision kernel (fused mode). Both modes share this planning, so
+  they run the same steps in the same order and give identical results.
+
+A stretch stops before a tick's CSI phase (a new block), right after it (a delivery due at that
+tick, which must land before the period's control), or after the whole period before an event
+that falls between ticks. On-tick CSI instants and recording happen inside the steps.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections import deque
+from collections.abc import Callable, Mapping
 
 import numpy as np
 from simpy import Environment
 from simpy.events import Event
 
-from relaysim._jit import bind
-from relaysim.engine.kernels import (
+from relaysim.compiled import bind
+from relaysim.engine import period
+from relaysim.engine.state import (
     CSI_REP,
     CSI_TIME,
-    D_TRUE,
-    H_TRUE,
     HX,
     HY,
-    LINK_COLUMNS,
     RATES_REP,
-    TRACE_BASE,
     X,
     Y,
-    fly,
-    record_row,
-    sense_and_receive,
+    reset_stretch,
+    set_recording,
+    stretch_result,
 )
 from relaysim.engine.world import BLOCK_PERIODS, World
 from relaysim.errors import StrategyRuntimeError
-from relaysim.strategy import Decision, Observation
+from relaysim.strategy import Decision, InfoBuffer, Observation
 
-MOTION, CSI, DELIVERY, CONTROL, RECORD = 1, 2, 3, 4, 5
+MOTION, CSI, DELIVERY, CONTROL = 1, 2, 3, 4
 US = 1_000_000
 
 
@@ -57,19 +62,12 @@ class At(Event):
     """An event that fires ``delay`` microseconds from now in the given phase."""
 
     def __init__(self, env: Environment, delay: int, phase: int) -> None:
-        # NOTE: inlined Event.__init__ + Timeout for speed; one is created per control period.
+        # NOTE: inlined Event.__init__ + Timeout for speed.
         self.env = env
         self.callbacks = []
         self._value = None
         self._ok = True
         env.schedule(self, phase, delay)  # type: ignore[arg-type]  # any int orders the heap
-
-
-def deliver_later(env: Environment, delay_us: int, report: tuple, arrive) -> None:
-    """Schedule a CSI report's arrival at the relay as a SimPy event in the delivery phase."""
-    ev = At(env, delay_us, DELIVERY)
-    ev._value = report
-    ev.callbacks.append(arrive)
 
 
 def invalid_heading(strategy_name: str, tick: int, dx: float, dy: float) -> StrategyRuntimeError:
@@ -90,127 +88,90 @@ def motion(env: Environment, world: World, periods: int, dt_us: int, progress: C
         yield At(env, block * dt_us, MOTION)
 
 
-def csi_feedback(env: Environment, world: World, period_us: int, dt_us: int, end_us: int):
-    """Every CSI period each node measures and reports; reports arrive after the latency."""
-    s = world.scenario
-    n = world.n_links
-    latency_us = us(s.csi.latency_s)
-    perfect = latency_us == 0 and world.err_rngs is None and world.loss_rngs is None
-    L, relay, dz2, chan = world.links, world.relay, world.dz2, world.chan_params
-    all_received = np.ones(n, dtype=np.bool_)
-    links_flat, node_rep_flat, table_flat = world.links_flat, world.node_rep_flat, world.table_flat
-    sense_receive = bind(
-        sense_and_receive,
-        0,
-        0.0,
-        relay,
-        links_flat,
-        links_flat,
-        dz2,
-        chan,
-        links_flat,
-        node_rep_flat,
-        table_flat,
-        all_received,
-    )
+def off_tick_instants(world: World, end_us: int) -> list[int]:
+    """Times (µs) of the CSI instants that fall between control ticks, ascending."""
+    p, dt = world.csi_period_us, world.dt_us
+    if p % dt == 0:
+        return []
+    return [t for t in range(0, end_us, p) if t % dt]
 
-    def arrive(event):
-        world.deliver(*event.value)
 
-    yield At(env, 0, CSI)
-    if perfect and period_us % dt_us == 0:
-        # The paper's case, kept lean: measure at each tick and deliver at once.
-        for tick in range(0, end_us // dt_us, period_us // dt_us):
-            world.planned_psi, world.missing_reports = sense_receive(
-                tick - world.block_start,
-                tick * dt_us / US,
-                relay,
-                world.node_block_flat,
-                world.fade_block_flat,
-                dz2,
-                chan,
-                links_flat,
-                node_rep_flat,
-                table_flat,
-                all_received,
-            )
-            world.true_tick = tick
-            yield At(env, period_us, CSI)
-        return
-    while env.now < end_us:
-        tick, rem = divmod(int(env.now), dt_us)
-        now_s = env.now / US
-        if rem == 0:
-            world.true_link_state(tick)
-            h, d = L[H_TRUE], L[D_TRUE]
-            xy = world.node_xy_block[tick - world.block_start]
-        else:
-            h, d, xy = world.sense_between(now_s, tick)
-        r = int(env.now) // period_us - world.csi_first
+class Deliveries:
+    """CSI reports in flight: scheduled as SimPy delivery events; the earliest time is known."""
+
+    def __init__(self, env: Environment, world: World) -> None:
+        self.env, self.world = env, world
+        self.due: deque[int] = deque()  # delivery times (µs), ascending
+
+    def _arrive(self, event) -> None:
+        self.due.popleft()
+        period.deliver(self.world.state, *event.value)
+
+    def send(self, t_meas_us: int, report: tuple) -> None:
+        """Schedule ``report`` (measured at ``t_meas_us``) to arrive after the latency."""
+        at = t_meas_us + self.world.latency_us
+        ev = At(self.env, at - int(self.env.now), DELIVERY)
+        ev._value = report
+        ev.callbacks.append(self._arrive)
+        self.due.append(at)
+
+
+def csi_between_ticks(env: Environment, world: World, deliveries: Deliveries, instants: list[int]):
+    """Measure and report at the CSI instants between ticks (the control process stops its
+    stretches so that the relay has flown exactly the periods before each)."""
+    for t_us in instants:
+        yield At(env, t_us - int(env.now), CSI)
+        tick = t_us // world.dt_us
+        t_s = t_us / US
+        h, d, xy = world.sense_between(t_s, tick)
+        r = t_us // world.csi_period_us - world.csi_first
         csi = h * world.csi_gain_block[r]
-        received = world.csi_recv_block[r]
-        if latency_us == 0:
-            world.deliver(now_s, csi, d, xy, received)
+        received = world.csi_recv_block[r].copy()
+        if world.latency_us == 0:
+            period.deliver(world.state, t_s, csi, d, xy, received)
         else:
-            deliver_later(env, latency_us, (now_s, csi.copy(), d.copy(), xy.copy(), received.copy()), arrive)
-        yield At(env, period_us, CSI)
+            deliveries.send(t_us, (t_s, csi, d, xy, received))
 
 
-def control(
-    env: Environment,
-    world: World,
-    strategy,
-    strategy_name: str,
-    periods: int,
-    dt_us: int,
-    max_turn_rad: float,
-    speed_mps: float,
-    on_first_decision,
-):
-    """The control loop: one observation, decision and kinematic step per control period.
+class PythonDecisions:
+    """Event mode's stretch: the period steps called from Python around ``strategy.decide``."""
 
-    Until the relay holds a report from every node it keeps its heading (the strategy is not
-    asked: it would have nothing to act on)."""
-    dt_s = world.dt_s
-    step_m = speed_mps * dt_s
-    relay = world.relay
-    relay_xy, heading = relay[X : Y + 1], relay[HX : HY + 1]
-    L, range_m = world.links, world.range_m
-    node_rep, csi_rep, csi_time, rates_rep = world.node_rep, L[CSI_REP], L[CSI_TIME], L[RATES_REP]
-    decide = strategy.decide
-    isfinite = math.isfinite
-    links_flat, table_flat = world.links_flat, world.table_flat
-    fly_ = bind(fly, relay, 0.0, 0.0, max_turn_rad, step_m, 0.0, links_flat, table_flat, range_m)
-    new_observation = tuple.__new__  # NOTE: skips NamedTuple.__new__'s Python frame
-    prev_psi = math.nan
-    achieved_sum = planned_sum = 0.0
-    first = True
-    k = 0
-    yield At(env, 0, CONTROL)
-    try:
-        for k in range(periods):  # noqa: B007 - k is read in finally
-            t_s = k * dt_us / US  # the same float as the CSI process's env.now / US
-            if world.true_tick != k:
-                world.true_link_state(k)
-            psi = world.planned_psi
+    def __init__(
+        self, world: World, strategy, name: str, on_first_decision: Callable[[object], None]
+    ) -> None:
+        self.world, self.strategy, self.name = world, strategy, name
+        self.on_first_decision = on_first_decision
+        st = world.state
+        flag = np.bool_(True)
+        self._pre = bind(period.pre, st, 0, flag)
+        self._post = bind(period.post, st, 0, 0.0, 0.0, flag)
+        self._csi = bind(period.csi_phase, st, 0)
+        self.first_info = None
+        self.keys: tuple[str, ...] = ()
+
+    def __call__(self, st, k: int, k_end: int, skip_csi: bool, csi_at_end: bool) -> int:
+        world = self.world
+        relay, links = world.relay, world.links
+        relay_xy, heading = relay[X : Y + 1], relay[HX : HY + 1]
+        node_rep, csi_rep, csi_time, rates_rep = (
+            world.node_rep,
+            links[CSI_REP],
+            links[CSI_TIME],
+            links[RATES_REP],
+        )
+        decide, pre, post = self.strategy.decide, self._pre, self._post
+        dt_us, every, name = world.dt_us, world.scenario.record.every_periods, self.name
+        new_observation = tuple.__new__  # NOTE: skips NamedTuple.__new__'s Python frame
+        for k_ in range(k, k_end):
+            ready, psi, prev = pre(st, k_, k_ != k or not skip_csi)
             dx = dy = 0.0
-            if world.missing_reports == 0:
+            if ready:
+                t_s = k_ * dt_us / US
                 try:
                     decision = decide(
                         new_observation(
                             Observation,
-                            (
-                                k,
-                                t_s,
-                                relay_xy,
-                                heading,
-                                node_rep,
-                                csi_rep,
-                                csi_time,
-                                rates_rep,
-                                psi,
-                                prev_psi,
-                            ),
+                            (k_, t_s, relay_xy, heading, node_rep, csi_rep, csi_time, rates_rep, psi, prev),
                         )
                     )
                     h = decision.heading if type(decision) is Decision else None
@@ -219,41 +180,129 @@ def control(
                     else:
                         dx, dy = _direction(decision)
                 except Exception as exc:  # noqa: BLE001 - any plugin failure stops the run
-                    raise StrategyRuntimeError(strategy_name, k, f"{type(exc).__name__}: {exc}") from exc
-                if not (isfinite(dx) and isfinite(dy)) or (dx == 0.0 and dy == 0.0):
-                    raise invalid_heading(strategy_name, k, dx, dy)
-                if first:
-                    on_first_decision(tuple(decision.info))
-                    first = False
-                world.info = decision.info
-            achieved_sum += fly_(relay, dx, dy, max_turn_rad, step_m, t_s, links_flat, table_flat, range_m)
-            planned_sum += psi
-            prev_psi = psi
-            yield At(env, dt_us, CONTROL)
-        k = periods
+                    raise StrategyRuntimeError(name, k_, f"{type(exc).__name__}: {exc}") from exc
+                info = decision.info
+                if self.first_info is None:
+                    self.first_info = info
+                    self.on_first_decision(info)
+                if k_ % every == 0:
+                    self._copy_info(info)
+            if post(st, k_, dx, dy, ready):
+                return k_
+        if csi_at_end and (k_end != k or not skip_csi):
+            self._csi(st, k_end)
+        return k_end
+
+    def _copy_info(self, info) -> None:
+        """This period's diagnostics into the array recorded with its row."""
+        out = self.world.info
+        if type(info) is InfoBuffer and len(info.array) == len(out):
+            out[:] = info.array
+        elif isinstance(info, Mapping):
+            for c, key in enumerate(self.keys):
+                out[c] = float(info.get(key, math.nan))
+        else:
+            out[:] = math.nan
+
+
+def control(
+    env: Environment,
+    world: World,
+    runner,
+    periods: int,
+    recorder,
+    keys: tuple[str, ...] | None,
+    strategy_name: str,
+):
+    """The control process: plan stretches around the events that need Python and run them
+    with ``runner`` (:class:`PythonDecisions`, or the compiled ``run_stretch``). ``keys``: the
+    strategy's info keys, or None until its first decision (event mode)."""
+    st = world.state
+    dt_us = world.dt_us
+    every = world.scenario.record.every_periods
+    cap = world.rows_capacity
+    end_us = periods * dt_us
+    deliveries = Deliveries(env, world)
+    instants = off_tick_instants(world, end_us)
+    if instants:
+        env.process(csi_between_ticks(env, world, deliveries, instants))
+    next_instant = 0  # index into instants
+    latency_us = world.latency_us
+    # On-tick CSI instants repeat every lcm(CSI period, control period).
+    on_tick_every = math.lcm(world.csi_period_us, dt_us) // dt_us
+    held: list[tuple[np.ndarray, np.ndarray]] = []  # rows recorded before the info keys are known
+
+    def flush(rows: int) -> None:
+        if rows == 0:
+            return
+        trace, links = world.trace_out[:rows], world.links_out[:rows]
+        if keys is None:
+            held.append((trace.copy(), links.copy()))
+            return
+        recorder.append(trace, links, keys)
+
+    def first_decision(info) -> None:
+        nonlocal keys
+        new_keys = tuple(info)
+        rows = stretch_result(st)[0]
+        flush(rows)
+        keys = new_keys
+        recorder.start_columns(keys)
+        for trace, links in held:
+            recorder.append(trace, links, ())
+        held.clear()
+        world.info = np.full(len(keys), np.nan)
+        world.trace_out, world.links_out = world.trace_buffers(len(keys))
+        set_recording(st, world.trace_out, world.links_out, world.info)
+        if isinstance(runner, PythonDecisions):
+            runner.keys = keys
+
+    if isinstance(runner, PythonDecisions):
+        runner.on_first_decision = first_decision
+    if keys is not None:
+        recorder.start_columns(keys)
+
+    yield At(env, 0, CSI)
+    k, skip_csi = 0, False
+    try:
+        while k < periods:
+            now = k * dt_us
+            limit = min(periods, world.block_end, k + (cap - 1) * every)
+            k_end, csi_at_end = limit, False
+            candidates = [deliveries.due[0]] if deliveries.due else []
+            if latency_us:
+                first = -(-(k + skip_csi) // on_tick_every) * on_tick_every
+                candidates.append(first * dt_us + latency_us)
+            while next_instant < len(instants) and instants[next_instant] < now:
+                next_instant += 1
+            if next_instant < len(instants):
+                candidates.append(instants[next_instant])
+            if candidates:
+                tick, rem = divmod(min(candidates), dt_us)
+                if rem == 0 and tick < limit:
+                    k_end, csi_at_end = tick, True
+                elif rem and tick + 1 < limit:
+                    k_end = tick + 1
+            reset_stretch(st)
+            k_stop = runner(st, k, k_end, skip_csi, csi_at_end)
+            rows, measured, status, fail_dx, fail_dy = stretch_result(st)
+            world.periods_done = k_stop
+            flush(rows)
+            if status:
+                raise invalid_heading(strategy_name, k_stop, fail_dx, fail_dy)
+            for m in range(measured):
+                t_us = int(world.meas_tick[m]) * dt_us
+                report = (t_us / US, world.meas_csi[m].copy(), world.meas_d[m].copy(),
+                          world.meas_xy[m].copy(), world.meas_recv[m].copy())  # fmt: skip
+                deliveries.send(t_us, report)
+            k, skip_csi = k_stop, csi_at_end
+            yield At(env, k * dt_us - now, CONTROL if csi_at_end else CSI)
+        world.periods_done = periods
     finally:
-        world.periods_done = k
-        world.achieved_sum = achieved_sum
-        world.planned_sum = planned_sum
-
-
-def record(env: Environment, world: World, recorder, every: int, dt_us: int, end_us: int):
-    """Every ``every`` control periods, append the period just decided to the recorder."""
-    n = world.n_links
-    link_rows = np.empty((1, n, len(LINK_COLUMNS)))
-    yield At(env, 0, RECORD)
-    while env.now < end_us:
-        k = int(env.now) // dt_us
-        keys = recorder.info_keys
-        trace_row = np.empty((1, len(TRACE_BASE) + len(keys)))
-        record_row(
-            k, k * dt_us / US, world.relay, world.links_flat, world.planned_psi, trace_row[0], link_rows[0]
-        )
-        info = world.info
-        for c, key in enumerate(keys):
-            trace_row[0, len(TRACE_BASE) + c] = info.get(key, math.nan)
-        recorder.append(trace_row, link_rows, keys)
-        yield At(env, every * dt_us, RECORD)
+        if keys is None and held:  # the strategy never decided
+            keys = ()
+            for trace, links in held:
+                recorder.append(trace, links, ())
 
 
 def _direction(decision) -> tuple[float, float]:

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -12,13 +11,16 @@ import numpy as np
 import simpy
 
 from relaysim import __version__, registry
+from relaysim.compiled import bind
 from relaysim.engine import processes as P
-from relaysim.engine.kernels import RATE_SUM
-from relaysim.engine.world import STREAM_STRATEGY, World, stream
-from relaysim.errors import ScenarioError, StrategyRuntimeError
+from relaysim.engine.decision import bind_decision
+from relaysim.engine.period import run_stretch
+from relaysim.engine.state import RATE_SUM, set_recording, totals
+from relaysim.engine.world import STREAM_STRATEGY, World, build_channel, stream
+from relaysim.errors import ScenarioError, StrategyLoadError, StrategyRuntimeError
 from relaysim.recorder import Recorder
 from relaysim.scenario import Scenario
-from relaysim.strategy import StrategyContext
+from relaysim.strategy import FusedDecide, StrategyContext
 
 
 @dataclass(frozen=True, slots=True)
@@ -53,8 +55,10 @@ def with_run_settings(
     return Scenario.model_validate({**scenario.model_dump(), **update})
 
 
-def make_context(scenario: Scenario, world: World) -> StrategyContext:
+def make_context(scenario: Scenario, world: World | None = None) -> StrategyContext:
+    """What the strategy may know about a run of ``scenario``."""
     r = scenario.relay
+    channel = build_channel(scenario) if world is None else world.channel
     weights = [scenario.ground_station.weight] + [u.weight for u in scenario.mission_uavs]
     return StrategyContext(
         control_period_s=scenario.control_period_s,
@@ -62,10 +66,10 @@ def make_context(scenario: Scenario, world: World) -> StrategyContext:
         relay_altitude_m=r.altitude_m,
         max_turn_rate_rad_s=r.max_turn_rate_rad_s,
         node_ids=scenario.node_ids,
-        node_altitudes_m=world.channel.node_altitudes_m.copy(),
+        node_altitudes_m=channel.node_altitudes_m.copy(),
         weights=np.array(weights),
         rate_table=scenario.rate_table,
-        channel=world.channel,
+        channel=channel,
         rng=stream(scenario.seed, STREAM_STRATEGY),
         relay_start_xy_m=np.array(r.start_xy_m),
         design_turn_rate_rad_s=r.design_turn_rate_rad_s,
@@ -113,8 +117,7 @@ def simulate_with(
         s = with_run_settings(s, name, None)
     name = origin.name
     where = origin
-    world = World(s)
-    ctx = make_context(s, world)
+    ctx = make_context(s)
     provenance = {
         "package_version": __version__,
         "strategy": name,
@@ -145,19 +148,25 @@ def simulate_with(
         except Exception as exc:  # noqa: BLE001
             raise StrategyRuntimeError(name, 0, f"reset() raised {type(exc).__name__}: {exc}") from exc
         mode, reason = choose_mode(s, strat, name)
-        _run_events(s, world, strat, name, rec, progress, mode)
+        world, keys = build_world(s, strat, name, mode)
+        if mode == "fused":
+            runner = bind(run_stretch, world.state, 0, 0, False, False)
+        else:
+            runner = P.PythonDecisions(world, strat, name, lambda info: None)
+        _run_events(s, world, runner, keys, name, rec, progress)
     except BaseException as exc:
         rec.fail(exc)
         raise
     wall = time.perf_counter() - started
     periods = world.periods_done
-    mean = world.achieved_sum / periods
+    achieved_sum, planned_sum = totals(world.state)
+    mean = achieved_sum / periods
     link_mean = world.links[RATE_SUM] / periods
     summary = {
         "periods": periods,
         "duration_s": periods * s.control_period_s,
         "mean_throughput_bps": mean,
-        "mean_planned_throughput_bps": world.planned_sum / periods,
+        "mean_planned_throughput_bps": planned_sum / periods,
         "wall_s": wall,
         "us_per_period": wall / periods * 1e6,
         "config_hash": s.config_hash,
@@ -176,7 +185,7 @@ def simulate_with(
         seed=s.seed,
         periods=periods,
         mean_throughput_bps=mean,
-        mean_planned_throughput_bps=world.planned_sum / periods,
+        mean_planned_throughput_bps=planned_sum / periods,
         link_mean_rate_bps=dict(zip(s.node_ids, link_mean.tolist(), strict=True)),
         wall_s=wall,
         out_dir=Path(out_dir),
@@ -185,53 +194,44 @@ def simulate_with(
 
 
 def choose_mode(s: Scenario, strat, name: str) -> tuple[str, str]:
-    """(mode, why) for a run: fused needs a strategy with a compiled kernel and CSI instants on
-    control ticks; ``auto`` falls back to event mode, ``fused`` says what is missing."""
-    missing = None
-    if not callable(getattr(strat, "fused", None)):
-        missing = f"strategy '{name}' has no compiled kernel (no fused() method)"
-    elif round(s.csi_period_s * 1e6) % round(s.control_period_s * 1e6):
-        missing = "csi.period_s is not a whole number of control periods"
+    """(mode, why) for a run: fused needs a strategy with a compiled kernel (``fused()``);
+    ``auto`` falls back to event mode without one, ``fused`` says what is missing."""
+    has_kernel = callable(getattr(strat, "fused", None))
     if s.mode == "event":
         return "event", "event mode was asked for"
-    if missing is None:
-        why = (
-            "fused mode was asked for"
-            if s.mode == "fused"
-            else "the strategy and every model have compiled kernels"
-        )
+    if has_kernel:
+        why = "fused mode was asked for" if s.mode == "fused" else "the strategy has a compiled kernel"
         return "fused", why
+    missing = f"strategy '{name}' has no compiled kernel (no fused() method)"
     if s.mode == "fused":
         raise ScenarioError(f"fused mode is not possible: {missing}; use mode: auto or event")
     return "event", missing
 
 
-def _run_events(s: Scenario, world: World, strat, name: str, rec: Recorder, progress, mode: str) -> None:
+def build_world(s: Scenario, strat, name: str, mode: str) -> tuple[World, tuple[str, ...] | None]:
+    """The run's world; in fused mode bound to the strategy's checked decision kernel. Returns
+    it with the strategy's info keys (None in event mode: known at the first decision)."""
+    if mode != "fused":
+        return World(s), None
+    fused = strat.fused()
+    if not isinstance(fused, FusedDecide):
+        raise StrategyLoadError(f"strategy '{name}': fused() must return a relaysim FusedDecide")
+    bound = bind_decision(fused.kernel, name)
+    params = np.ascontiguousarray(fused.params, dtype=np.float64)
+    info = fused.info.array
+    if info.dtype != np.float64 or not info.flags.c_contiguous:
+        raise StrategyLoadError(f"strategy '{name}': FusedDecide.info must be an InfoBuffer")
+    world = World(s, decide=bound, params=params, info_size=len(info))
+    set_recording(world.state, world.trace_out, world.links_out, info)
+    world.info = info
+    return world, tuple(fused.info)
+
+
+def _run_events(s: Scenario, world: World, runner, keys, name: str, rec: Recorder, progress) -> None:
     env = simpy.Environment()
     periods = s.duration.control_periods
-    dt_us = P.us(s.control_period_s)
-    end_us = periods * dt_us
-    turn = s.relay.max_turn_rate_rad_s
-    max_turn_rad = math.inf if turn is None else turn * s.control_period_s
-    every = s.record.every_periods
-    env.process(P.motion(env, world, periods, dt_us, progress))
-    if mode == "fused":
-        from relaysim.engine.fused import fused_control
-
-        fused = strat.fused()
-        ctrl = env.process(
-            fused_control(
-                env, world, fused, name, periods, dt_us, max_turn_rad, s.relay.speed_mps, rec, every
-            )
-        )
-    else:
-        env.process(P.csi_feedback(env, world, P.us(s.csi_period_s), dt_us, end_us))
-        ctrl = env.process(
-            P.control(
-                env, world, strat, name, periods, dt_us, max_turn_rad, s.relay.speed_mps, rec.start_columns
-            )
-        )
-        env.process(P.record(env, world, rec, every, dt_us, end_us))
+    env.process(P.motion(env, world, periods, world.dt_us, progress))
+    ctrl = env.process(P.control(env, world, runner, periods, rec, keys, name))
     env.run(until=ctrl)
     if progress is not None:
         progress(periods)

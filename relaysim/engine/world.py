@@ -1,8 +1,9 @@
-"""The simulated world of one run: nodes on their paths, the relay, the channel and its fading.
+"""The simulated world of one run: nodes on their paths, the channel and its random streams.
 
-``World`` owns the mutable state the SimPy processes share: mission-UAV positions and fading for
-the current block of control periods, the relay's position and heading, the latest CSI reports
-the relay holds, and per-link accumulators for the run summary. It holds no SimPy objects.
+``World`` builds what a run needs from its scenario: the nodes' paths, the channel model, one
+random stream per component and link, the blocks of positions, fading and CSI error and loss
+the motion process draws, and the compiled run state (:mod:`relaysim.engine.state`) that holds
+the relay, the links and the reports. It holds no SimPy objects.
 """
 
 from __future__ import annotations
@@ -13,7 +14,9 @@ import numpy as np
 
 from relaysim import mobility
 from relaysim.channel import ChannelModel, FadingStream, link_csi
-from relaysim.engine.kernels import AGE, CSI_REP, CSI_TIME, MODE, ROWS, X0, Y0, X, Y, receive, sense
+from relaysim.columns import LINK_COLUMNS, TRACE_BASE
+from relaysim.engine.decision import held_heading
+from relaysim.engine.state import AGE, CSI_REP, CSI_TIME, MODE, ROWS, X0, Y0, X, Y, new_state, set_block
 from relaysim.scenario import Scenario
 
 #: SeedSequence spawn keys: one independent stream per component and link (never reordered).
@@ -55,100 +58,117 @@ def build_channel(scenario: Scenario) -> ChannelModel:
 
 
 class World:
-    """Mutable state of one run shared by the engine's processes."""
+    """What one run needs: the nodes' paths, the channel and its random streams, the relay and
+    link arrays (Python's view of them) and the compiled state that shares them."""
 
-    def __init__(self, scenario: Scenario) -> None:
+    def __init__(self, scenario: Scenario, *, decide=None, params=None, info_size: int = 0,
+                 rows_capacity: int = 1024) -> None:  # fmt: skip
         s = scenario
         self.scenario = s
         self.n_links = n = len(s.mission_uavs) + 1
         self.paths = build_paths(s)
         self.channel = build_channel(s)
-        self.chan_params = self.channel.params
-        self.dz2 = self.channel.dz2
-        self.range_m = s.channel.range_m
-        #: [lower bound of each mode; its rate]: shape (2, modes)
-        self.table = s.rate_table.table
         self.dt_s = s.control_period_s
         self.dt_us = round(s.control_period_s * 1e6)
+        self.csi_period_us = round(s.csi_period_s * 1e6)
+        self.latency_us = round(s.csi.latency_s * 1e6)
         coherence = s.channel.coherence_time_s
         rho = 0.0 if coherence == 0 else math.exp(-s.control_period_s / coherence)
         kdb = [s.channel.k_factor_gs_db] + [s.channel.k_factor_air_db] * (n - 1)
         self.fading = [FadingStream(stream(s.seed, STREAM_FADING, i), kdb[i], rho) for i in range(n)]
         # CSI estimation error and loss: one stream per link, drawn per block of CSI instants.
-        self.csi_period_us = round(s.csi_period_s * 1e6)
         self.err_db, self.loss_p = s.csi.error_db, s.csi.loss_probability
         self.err_rngs = [stream(s.seed, STREAM_CSI_ERROR, i) for i in range(n)] if self.err_db > 0 else None
         self.loss_rngs = [stream(s.seed, STREAM_CSI_LOSS, i) for i in range(n)] if self.loss_p > 0 else None
-        self.csi_first = 0  # index of the first CSI instant of the block
-        self.csi_gain_block = np.ones((0, n))  # 10^(error_db * z / 10) per instant and link
-        self.csi_recv_block = np.ones((0, n), dtype=np.bool_)  # report got through
-        # Mission positions and fading of the current block, filled by the motion process.
+        # The current block (see fill_block): mission positions, fading, CSI error and loss.
         self.block_start = 0
+        self.block_periods = 0
+        self.csi_first = 0
         self.node_xy_block = np.zeros((0, n, 2))
         self.fade_block = np.zeros((0, n))
-        self.node_block_flat = self.node_xy_block.reshape(-1)
-        self.fade_block_flat = self.fade_block.reshape(-1)
+        self.csi_gain_block = np.ones((0, n))
+        # The relay and the links, shared with the compiled state (slot and row names: state.py).
         heading = math.radians(s.relay.start_heading_deg)
         x, y = map(float, s.relay.start_xy_m)
         self.relay = np.array([x, y, math.cos(heading), math.sin(heading), x, y])
-        # Per-link state (see the row constants) and the reported node positions.
         self.links = np.zeros((ROWS, n))
         self.links[[CSI_REP, CSI_TIME, AGE], :] = np.nan
         self.links[MODE] = -1
         self.node_rep = np.zeros((n, 2))
-        self.links_flat = self.links.reshape(-1)  # views of the same memory, for the kernels
-        self.node_rep_flat = self.node_rep.reshape(-1)
-        self.table_flat = self.table.reshape(-1)
-        self.true_tick = -1
-        self.planned_psi = 0.0
-        self.missing_reports = n
-        self.info: dict = {}
-        # Totals over every period.
-        self.achieved_sum = 0.0
-        self.planned_sum = 0.0
+        self.table = np.ascontiguousarray(s.rate_table.table)
+        self.rows_capacity = rows_capacity
+        # Reports measured on a tick, awaiting a delayed delivery (at most latency / period + 1).
+        m = self.latency_us // self.csi_period_us + 2
+        self.meas_tick = np.zeros(m, dtype=np.int64)
+        self.meas_csi, self.meas_d = np.zeros((m, n)), np.zeros((m, n))
+        self.meas_xy = np.zeros((m, n, 2))
+        self.meas_recv = np.zeros((m, n), dtype=np.bool_)
         self.periods_done = 0
+        turn = s.relay.max_turn_rate_rad_s
+        self.info = np.full(info_size, np.nan)
+        self.trace_out, self.links_out = self.trace_buffers(info_size)
+        self.state = new_state(
+            ints=np.array([self.dt_us, self.csi_period_us, self.latency_us, s.record.every_periods]),
+            floats=np.array(
+                [
+                    math.inf if turn is None else turn * self.dt_s,
+                    s.relay.speed_mps * self.dt_s,
+                    s.channel.range_m,
+                ]
+            ),  # fmt: skip
+            dz2=self.channel.dz2,
+            chan=self.channel.params,
+            table=self.table,
+            relay=self.relay,
+            links=self.links,
+            node_rep=self.node_rep,
+            measured=(self.meas_tick, self.meas_csi, self.meas_d, self.meas_xy, self.meas_recv),
+            decide=held_heading() if decide is None else decide,
+            params=np.zeros(0) if params is None else params,
+            info=self.info,
+            trace_out=self.trace_out,
+            links_out=self.links_out,
+        )
+
+    def trace_buffers(self, info_size: int) -> tuple[np.ndarray, np.ndarray]:
+        """Empty (trace rows, link rows) buffers for one stretch, ``info_size`` info columns."""
+        cap = self.rows_capacity
+        return np.empty((cap, len(TRACE_BASE) + info_size)), np.empty((cap, self.n_links, len(LINK_COLUMNS)))
+
+    @property
+    def block_end(self) -> int:
+        """The first control period after the current block."""
+        return self.block_start + self.block_periods
 
     def fill_block(self, k0: int, periods: int) -> None:
         """Positions, fading and CSI error and loss for control periods ``k0 .. k0+periods-1``."""
         t = (k0 + np.arange(periods)) * self.dt_us / 1e6  # as the engine computes times
         self.node_xy_block = np.ascontiguousarray(np.stack([p.positions(t) for p in self.paths], axis=1))
         self.fade_block = np.ascontiguousarray(np.stack([f.next_block(periods) for f in self.fading], axis=1))
-        self.node_block_flat = self.node_xy_block.reshape(-1)
-        self.fade_block_flat = self.fade_block.reshape(-1)
-        self.block_start = k0
+        self.block_start, self.block_periods = k0, periods
         # CSI instants i (at i * csi_period) within [k0, k0 + periods) control periods.
         p_us = self.csi_period_us
         first = -(-k0 * self.dt_us // p_us)
         count = -(-(k0 + periods) * self.dt_us // p_us) - first
         n = self.n_links
         if self.err_rngs is None:
-            self.csi_gain_block = np.ones((count, n))
+            gain = np.ones((count, n))
         else:
             z = np.stack([r.standard_normal(count) for r in self.err_rngs], axis=1)
-            self.csi_gain_block = 10.0 ** (self.err_db * z / 10.0)
+            gain = np.ascontiguousarray(10.0 ** (self.err_db * z / 10.0))
         if self.loss_rngs is None:
-            self.csi_recv_block = np.ones((count, n), dtype=np.bool_)
+            received = np.ones((count, n), dtype=np.bool_)
         else:
-            self.csi_recv_block = np.stack([r.random(count) >= self.loss_p for r in self.loss_rngs], axis=1)
-        self.csi_first = first
-
-    def true_link_state(self, tick: int) -> None:
-        """Fill the true CSI and distance rows for control period ``tick`` (once per tick)."""
-        if self.true_tick != tick:
-            sense(
-                tick - self.block_start,
-                self.relay,
-                self.node_block_flat,
-                self.fade_block_flat,
-                self.dz2,
-                self.chan_params,
-                self.links_flat,
+            received = np.ascontiguousarray(
+                np.stack([r.random(count) >= self.loss_p for r in self.loss_rngs], axis=1)
             )
-            self.true_tick = tick
+        self.csi_first = first
+        self.csi_gain_block, self.csi_recv_block = gain, received
+        set_block(self.state, k0, first, self.node_xy_block, self.fade_block, gain, received)
 
     def sense_between(self, t_s: float, tick: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(csi, distance, node positions) at a time between control ticks: mission UAVs on
-        their paths at ``t_s``, the relay part-way along the period it is flying."""
+        their paths at ``t_s``, the relay part-way along the period ``tick`` it is flying."""
         xy = np.stack([p.positions(np.array([t_s]))[0] for p in self.paths])
         frac = (t_s - tick * self.dt_s) / self.dt_s
         r = self.relay
@@ -157,18 +177,10 @@ class World:
             r[X0] + (r[X] - r[X0]) * frac,
             r[Y0] + (r[Y] - r[Y0]) * frac,
             xy,
-            self.dz2,
+            self.channel.dz2,
             self.fade_block[tick - self.block_start],
-            self.chan_params,
+            self.channel.params,
             h,
             d,
         )
         return h, d, xy
-
-    def deliver(
-        self, t_meas_s: float, csi: np.ndarray, dist: np.ndarray, node_xy: np.ndarray, received: np.ndarray
-    ) -> None:
-        """A CSI report arrives at the relay (see :func:`receive`)."""
-        self.planned_psi, self.missing_reports = receive(
-            t_meas_s, csi, dist, node_xy, received, self.links, self.node_rep, self.table, self.range_m
-        )

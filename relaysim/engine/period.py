@@ -1,0 +1,168 @@
+"""One control period, written once: the compiled steps and the compiled loop that runs them.
+
+A period k runs in this order (the phases of :mod:`relaysim.engine.processes`):
+
+1. CSI (:func:`csi_phase`): if a CSI instant falls on the tick, every node measures its CSI
+   (true CSI times the estimation error) and reports it with its position; the report is
+   received at once (no latency) or kept for a delayed delivery the event loop schedules.
+2. Delivery of earlier reports due now (SimPy events, between the steps).
+3. Control, before the decision (:func:`before_decision`): the true link state at the relay's
+   position; the strategy may decide once every node has reported at least once.
+4. The decision: the strategy's ``decide`` (event mode, from Python) or its decision kernel
+   (fused mode, compiled).
+5. Control, after the decision (:func:`after_decision`): check the heading, account for the
+   period (rates actually carried, running sums, report ages), turn within the limit, advance,
+   and record the period if it is a recorded one.
+
+Event mode calls :func:`pre` (1 and 3) and :func:`post` (5) from Python around the strategy's
+``decide``; :func:`run_stretch` runs the same steps with the decision kernel for a stretch of
+periods in compiled code (fused mode), and the bench floor is :func:`run_stretch` over one block
+with nothing else around it. Nothing else knows the order of work within a period.
+"""
+
+from __future__ import annotations
+
+import math
+
+from relaysim.compiled import kernel, step
+from relaysim.engine.kernels import advance, receive, record_row, sense_at
+from relaysim.engine.state import (
+    CSI_REP,
+    CSI_TIME,
+    D_TRUE,
+    H_TRUE,
+    HX,
+    HY,
+    INVALID_HEADING,
+    RATES_REP,
+    X,
+    Y,
+)
+
+TRACE_INFO_OFFSET = 8  # len(relaysim.columns.TRACE_BASE): info values follow the base columns
+
+
+@kernel
+def csi_phase(st, tick):
+    """Step 1: the CSI instant on this tick, if there is one."""
+    t_us = tick * st.dt_us
+    if t_us % st.csi_period_us != 0:
+        return
+    links = st.links
+    j = tick - st.block_start
+    node_xy = st.node_block[j]
+    h, d = links[H_TRUE], links[D_TRUE]
+    sense_at(st.relay, node_xy, st.fade_block[j], st.dz2, st.chan, h, d)
+    st.true_tick = tick
+    r = t_us // st.csi_period_us - st.csi_first
+    csi = st.csi_buf
+    gain = st.gain_block[r]
+    for i in range(csi.shape[0]):
+        csi[i] = h[i] * gain[i]
+    if st.latency_us == 0:
+        st.planned, st.missing = receive(
+            t_us / 1e6, csi, d, node_xy, st.recv_block[r], links, st.node_rep, st.table, st.range_m
+        )
+    else:
+        m = st.measured
+        st.meas_tick[m] = tick
+        st.meas_csi[m] = csi
+        st.meas_d[m] = d
+        st.meas_xy[m] = node_xy
+        st.meas_recv[m] = st.recv_block[r]
+        st.measured = m + 1
+
+
+@kernel
+def before_decision(st, tick):
+    """Step 3: true link state for this tick (unless the CSI phase measured it); returns
+    (ready, psi_k, psi_k-1): the strategy decides only when every node has reported."""
+    if st.true_tick != tick:
+        j = tick - st.block_start
+        links = st.links
+        sense_at(st.relay, st.node_block[j], st.fade_block[j], st.dz2, st.chan, links[H_TRUE], links[D_TRUE])
+        st.true_tick = tick
+    return st.missing == 0, st.planned, st.prev
+
+
+@kernel
+def after_decision(st, tick, dx, dy, decided):
+    """Step 5: fly the period towards ``(dx, dy)`` (keep the heading if not ``decided``) and
+    record it. Returns the status: ``INVALID_HEADING`` (and nothing changed) if a decided
+    heading is not finite and non-zero."""
+    if decided:
+        if not (math.isfinite(dx) and math.isfinite(dy)) or (dx == 0.0 and dy == 0.0):
+            st.status = INVALID_HEADING
+            st.fail_dx, st.fail_dy = dx, dy
+            return INVALID_HEADING
+        st.decided = True
+    else:
+        dx = dy = 0.0
+    t_s = tick * st.dt_us / 1e6
+    psi = st.planned
+    st.achieved_sum += advance(
+        st.relay, dx, dy, st.max_turn_rad, st.step_m, t_s, st.links, st.table, st.range_m
+    )
+    st.planned_sum += psi
+    st.prev = psi
+    if tick % st.every == 0:
+        r = st.rows
+        row = st.trace_out[r]
+        record_row(tick, t_s, st.relay, st.links, psi, row, st.links_out[r])
+        info = st.info
+        for c in range(info.shape[0]):
+            row[TRACE_INFO_OFFSET + c] = info[c] if st.decided else math.nan
+        st.rows = r + 1
+    return st.status
+
+
+@kernel
+def pre(st, tick, do_csi):
+    """Steps 1 and 3 in one call (event mode): see :func:`csi_phase`, :func:`before_decision`."""
+    if do_csi:
+        csi_phase(st, tick)
+    return before_decision(st, tick)
+
+
+@kernel
+def post(st, tick, dx, dy, decided):
+    """Step 5 (event mode): see :func:`after_decision`."""
+    return after_decision(st, tick, dx, dy, decided)
+
+
+@step
+def run_stretch(st, k, k_end, skip_csi, csi_at_end):
+    """Periods ``k .. k_end-1`` with the decision kernel ``st.decide``, then (``csi_at_end``)
+    the CSI phase of ``k_end``; ``skip_csi``: the CSI phase of ``k`` has run already. Stops
+    early after a period whose decision was invalid. Returns the first period not run."""
+    relay, links = st.relay, st.links
+    # Views made once: making them every period costs reference counting in compiled code.
+    relay_xy, heading = relay[X : Y + 1], relay[HX : HY + 1]
+    csi_rep, csi_time, rates_rep = links[CSI_REP], links[CSI_TIME], links[RATES_REP]
+    node_rep, params, info, decide = st.node_rep, st.params, st.info, st.decide
+    dt_us = st.dt_us
+    tick = k
+    while True:
+        if tick != k or not skip_csi:
+            csi_phase(st, tick)
+        if tick == k_end:
+            break  # csi_at_end: deliveries are due before this period's control
+        ready, psi, prev = before_decision(st, tick)
+        dx = dy = 0.0
+        if ready:
+            dx, dy = decide(tick * dt_us / 1e6, relay_xy, heading, node_rep, csi_rep, csi_time, rates_rep,
+                            psi, prev, params, info)  # fmt: skip
+        if after_decision(st, tick, dx, dy, ready):
+            break
+        tick += 1
+        if tick == k_end and not csi_at_end:
+            break
+    return tick
+
+
+@step
+def deliver(st, t_meas_s, csi, dist, node_xy, received):
+    """Step 2: a delayed (or between-ticks) CSI report reaches the relay (see ``receive``)."""
+    st.planned, st.missing = receive(
+        t_meas_s, csi, dist, node_xy, received, st.links, st.node_rep, st.table, st.range_m
+    )

@@ -1,0 +1,208 @@
+"""The named state of one run, shared by compiled code and the Python side of the engine.
+
+``RunState`` is a numba structref: one object with named fields that compiled steps read and
+write as ``st.planned`` or ``st.links``, and that Python passes to them as a single argument
+(numba unboxes it in one step, where ten array arguments cost ten). Python keeps references to
+the same numpy arrays (``World``), so it reads relay position, links and reports without copies.
+Scalars change only in compiled code; Python reads them through :func:`totals` and
+:func:`stretch_result` and sets them through the ``set_*`` functions here.
+
+Per-link quantities are rows of ``links`` (shape ``(ROWS, n+1)``), named below; the relay's
+position and heading are slots of ``relay``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import types
+from numba.experimental import structref
+
+from relaysim.compiled import step
+
+#: Rows of ``links``: true CSI, true 3-D distance, achieved rate and its running sum, reported
+#: CSI, when it was measured, its age, the rate chosen from it, its mode, reported distance.
+H_TRUE, D_TRUE, RATE_TRUE, RATE_SUM, CSI_REP, CSI_TIME, AGE, RATES_REP, MODE, D_REP = range(10)
+ROWS = 10
+#: Slots of ``relay``: position, unit heading, and the position the latest period started from.
+X, Y, HX, HY, X0, Y0 = range(6)
+RELAY_SLOTS = 6
+#: ``status`` after a stretch: every period ran, or the decision of the last one was invalid.
+OK, INVALID_HEADING = 0, 1
+
+f8, i8, b1 = types.float64, types.int64, types.boolean
+_v, _m, _c = f8[::1], f8[:, ::1], f8[:, :, ::1]
+
+#: The decision kernel contract (see relaysim.strategy.FusedDecide):
+#: (time_s, relay_xy, heading, node_xy, csi, csi_time_s, rates_bps, throughput_bps,
+#:  prev_throughput_bps, params, info) -> (dx, dy)
+DECIDE_SIGNATURE = types.UniTuple(f8, 2)(f8, _v, _v, _m, _v, _v, _v, f8, f8, _v, _v)
+
+FIELDS = (
+    # Constants of the run.
+    ("dt_us", i8),  # control period, µs
+    ("csi_period_us", i8),
+    ("latency_us", i8),
+    ("every", i8),  # record every this many periods
+    ("max_turn_rad", f8),  # per period; inf: no limit
+    ("step_m", f8),  # distance flown per period
+    ("range_m", f8),  # range limit D
+    ("dz2", _v),  # squared altitude difference of each link
+    ("chan", _v),  # channel parameters [snr_ref, d_ref_m, alpha, range_m]
+    ("table", _m),  # rate table: row 0 lower bounds, row 1 rates
+    # The relay and the links.
+    ("relay", _v),  # RELAY_SLOTS
+    ("links", _m),  # ROWS x (n+1)
+    ("node_rep", _m),  # (n+1, 2) node positions as last reported
+    ("csi_buf", _v),  # scratch: the CSI being reported
+    # The current block of control periods (filled by the motion process).
+    ("block_start", i8),  # first control period of the block
+    ("csi_first", i8),  # index of the block's first CSI instant
+    ("node_block", _c),  # (B, n+1, 2) node positions
+    ("fade_block", _m),  # (B, n+1) |g|^2
+    ("gain_block", _m),  # (CSI instants, n+1) CSI estimation error factor
+    ("recv_block", b1[:, ::1]),  # (CSI instants, n+1) report got through
+    # What the relay holds.
+    ("planned", f8),  # psi from the reported CSI
+    ("missing", i8),  # nodes that have never reported
+    ("true_tick", i8),  # the period the true link rows are for
+    # Reports measured on a tick and not yet delivered (CSI latency).
+    ("measured", i8),
+    ("meas_tick", i8[::1]),
+    ("meas_csi", _m),
+    ("meas_d", _m),
+    ("meas_xy", _c),
+    ("meas_recv", b1[:, ::1]),
+    # Control.
+    ("prev", f8),  # psi of the previous period (nan before the first)
+    ("achieved_sum", f8),
+    ("planned_sum", f8),
+    ("decided", b1),  # the strategy has decided at least once
+    ("status", i8),
+    ("fail_dx", f8),
+    ("fail_dy", f8),
+    # The decision kernel (fused mode) and its arrays.
+    ("decide", types.FunctionType(DECIDE_SIGNATURE)),
+    ("params", _v),
+    ("info", _v),  # the strategy's diagnostics of the latest decision
+    # Recording: rows of the current stretch.
+    ("rows", i8),
+    ("trace_out", _m),
+    ("links_out", _c),
+)
+
+
+@structref.register
+class RunStateType(types.StructRef):
+    def preprocess_fields(self, fields):
+        return tuple((name, types.unliteral(typ)) for name, typ in fields)
+
+
+class RunState(structref.StructRefProxy):
+    """Python handle of a run's compiled state (see the module docstring)."""
+
+
+structref.define_boxing(RunStateType, RunState)
+RUN_STATE = RunStateType(list(FIELDS))
+
+
+@step
+def _new_state(
+    ints, floats, dz2, chan, table, relay, links, node_rep, meas_tick, meas_csi, meas_d, meas_xy,
+    meas_recv, decide, params, info, trace_out, links_out, node_block, fade_block, gain_block,
+    recv_block,
+):  # fmt: skip
+    st = structref.new(RUN_STATE)
+    st.dt_us, st.csi_period_us, st.latency_us, st.every = ints[0], ints[1], ints[2], ints[3]
+    st.max_turn_rad, st.step_m, st.range_m = floats[0], floats[1], floats[2]
+    st.dz2, st.chan, st.table = dz2, chan, table
+    st.relay, st.links, st.node_rep = relay, links, node_rep
+    st.csi_buf = np.empty(dz2.shape[0])
+    st.block_start, st.csi_first = 0, 0
+    st.node_block, st.fade_block = node_block, fade_block
+    st.gain_block, st.recv_block = gain_block, recv_block
+    st.planned, st.missing, st.true_tick = 0.0, dz2.shape[0], -1
+    st.measured = 0
+    st.meas_tick, st.meas_csi, st.meas_d, st.meas_xy, st.meas_recv = (
+        meas_tick, meas_csi, meas_d, meas_xy, meas_recv,
+    )  # fmt: skip
+    st.prev, st.achieved_sum, st.planned_sum = np.nan, 0.0, 0.0
+    st.decided, st.status, st.fail_dx, st.fail_dy = False, 0, 0.0, 0.0
+    st.decide, st.params, st.info = decide, params, info
+    st.rows, st.trace_out, st.links_out = 0, trace_out, links_out
+    return st
+
+
+def new_state(
+    *,
+    ints: np.ndarray,
+    floats: np.ndarray,
+    dz2: np.ndarray,
+    chan: np.ndarray,
+    table: np.ndarray,
+    relay: np.ndarray,
+    links: np.ndarray,
+    node_rep: np.ndarray,
+    measured: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+    decide,
+    params: np.ndarray,
+    info: np.ndarray,
+    trace_out: np.ndarray,
+    links_out: np.ndarray,
+) -> RunState:
+    """A run's state: ``ints`` = [dt_us, csi_period_us, latency_us, every], ``floats`` =
+    [max_turn_rad, step_m, range_m]; ``measured`` = buffers (tick, csi, distance, position,
+    received) for reports awaiting a delayed delivery. The block is empty until
+    :func:`set_block`."""
+    n = dz2.shape[0]
+    return _new_state(
+        ints,
+        floats,
+        dz2,
+        chan,
+        table,
+        relay,
+        links,
+        node_rep,
+        *measured,
+        decide,
+        params,
+        info,
+        trace_out,
+        links_out,
+        np.zeros((0, n, 2)),
+        np.zeros((0, n)),
+        np.zeros((0, n)),
+        np.zeros((0, n), dtype=np.bool_),
+    )
+
+
+@step
+def set_block(st, block_start, csi_first, node_block, fade_block, gain_block, recv_block):
+    """Install a new block of positions, fading and CSI error and loss."""
+    st.block_start, st.csi_first = block_start, csi_first
+    st.node_block, st.fade_block = node_block, fade_block
+    st.gain_block, st.recv_block = gain_block, recv_block
+
+
+@step
+def set_recording(st, trace_out, links_out, info):
+    """Install new trace buffers and the info array recorded with each row; rows restart at 0."""
+    st.trace_out, st.links_out, st.info, st.rows = trace_out, links_out, info, 0
+
+
+@step
+def reset_stretch(st):
+    """Start a stretch: no rows recorded, no reports measured, status OK."""
+    st.rows, st.measured, st.status = 0, 0, 0
+
+
+@step
+def stretch_result(st):
+    """(rows recorded, reports measured for later delivery, status, failed dx, failed dy)."""
+    return st.rows, st.measured, st.status, st.fail_dx, st.fail_dy
+
+
+@step
+def totals(st):
+    """(sum of achieved throughput, sum of planned throughput) over the periods run."""
+    return st.achieved_sum, st.planned_sum
