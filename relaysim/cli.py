@@ -1,4 +1,5 @@
-"""The ``relaysim`` command line: run, validate, strategies, bench, schema.
+"""The ``relaysim`` command line: run, compare, sweep, query, report, validate, strategies,
+bench, cache, schema.
 
 Every user mistake is a :class:`~relaysim.errors.RelaysimError`; it is printed as one line
 (``error: ...``) with exit status 1, never as a traceback.
@@ -461,12 +462,13 @@ def bench(
         "fused ns/period",
         "floor ns/period",
         "fused / floor",
+        "event / floor",
         "event / fused",
     ):
         t.add_column(col, justify="right")
     for name, event, fused, floor in rows:
         if fused is None:
-            t.add_row(name, f"{event.median_ns:,.0f}", "-", "-", "-", "-")
+            t.add_row(name, f"{event.median_ns:,.0f}", "-", "-", "-", "-", "-")
             continue
         t.add_row(
             name,
@@ -474,6 +476,7 @@ def bench(
             f"{fused.median_ns:,.0f}",
             f"{floor.median_ns:,.0f}",
             f"{fused.median_ns / floor.median_ns:.2f}x",
+            f"{event.median_ns / floor.median_ns:.1f}x",
             f"{event.median_ns / fused.median_ns:.1f}x",
         )
     out.print(t)
@@ -553,6 +556,40 @@ def report(results, out_dir):
 
     page = build_report(results, out_dir)
     out.print(f"report: {page}", soft_wrap=True)
+
+
+@cli.group(invoke_without_command=True)
+@click.pass_context
+def cache(ctx):
+    """Where compiled code is cached, its size and entries (``relaysim cache clear`` empties it).
+
+    The cache is keyed on relaysim's version and sources and, for a plugin, on the sources of
+    its whole package, so it cannot go stale; clearing it only costs a recompilation.
+    """
+    if ctx.invoked_subcommand is not None:
+        return
+    from relaysim.compiled import cache_entries, cache_root
+
+    entries = cache_entries()
+    total = sum(e.bytes for e in entries)
+    out.print(f"cache: {cache_root()}  ({len(entries)} folders, {total / 1e6:.1f} MB)", soft_wrap=True)
+    if not entries:
+        return
+    t = Table()
+    for col in ("folder", "files", "MB", "in use"):
+        t.add_column(col, justify="left" if col == "folder" else "right")
+    for e in entries:
+        t.add_row(e.name, f"{e.files:,}", f"{e.bytes / 1e6:.1f}", "yes" if e.current else "")
+    out.print(t)
+
+
+@cache.command("clear")
+def cache_clear():
+    """Remove every compiled-code cache folder of relaysim and its plugins."""
+    from relaysim.compiled import cache_root, clear_cache
+
+    freed = clear_cache()
+    out.print(f"cleared {cache_root()} ({freed / 1e6:.1f} MB)", soft_wrap=True)
 
 
 @cli.command()

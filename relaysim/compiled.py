@@ -26,6 +26,7 @@ from __future__ import annotations
 import hashlib
 import importlib.util
 import os
+import re
 import shutil
 import sys
 from collections.abc import Callable
@@ -61,11 +62,36 @@ def _sources(folder: Path) -> list[Path]:
     return sorted(p for p in folder.rglob("*.py") if "__pycache__" not in p.parts)
 
 
+_COMPILED = re.compile(rb"^@(kernel|step|structref\.register)\b", re.MULTILINE)
+_IMPORTS = re.compile(rb"^(?:from|import)\s+relaysim((?:\.\w+)*)", re.MULTILINE)
+
+
+def framework_sources() -> list[Path]:
+    """The relaysim sources compiled code can depend on: this module, every module that defines
+    compiled code, and every relaysim module those import at module level (transitively)."""
+    texts = {p: p.read_bytes() for p in _sources(_PACKAGE_DIR)}
+    todo = [p for p, text in texts.items() if _COMPILED.search(text)] + [Path(__file__).resolve()]
+    seen: set[Path] = set()
+    while todo:
+        path = todo.pop()
+        if path in seen:
+            continue
+        seen.add(path)
+        for match in _IMPORTS.finditer(texts[path]):
+            parts = match.group(1).decode().strip(".").split(".") if match.group(1) else []
+            target = _PACKAGE_DIR.joinpath(*parts)
+            for candidate in (target.with_suffix(".py"), target / "__init__.py"):
+                if candidate in texts:
+                    todo.append(candidate)
+    return sorted(seen)
+
+
 @cache
 def framework_folder() -> Path:
-    """The cache folder of this relaysim: version, numba version and every relaysim source."""
-    digest = _hash_sources(_sources(_PACKAGE_DIR), f"{__version__}|{numba.__version__}|{sys.version}")
-    return cache_root() / f"relaysim-{__version__}-{digest}"
+    """The cache folder of this relaysim: its version, numba's and Python's, and the sources
+    of :func:`framework_sources`."""
+    salt = f"{__version__}|{numba.__version__}|{sys.version}"
+    return cache_root() / f"relaysim-{__version__}-{_hash_sources(framework_sources(), salt)}"
 
 
 @cache

@@ -162,25 +162,56 @@ class KernelStrategy:
         self._params = np.ascontiguousarray(self.setup(ctx), dtype=np.float64)
         self._info = InfoBuffer(self.keys(ctx))
         self._kernel = type(self).kernel
+        self._entry: Any = None  # the kernel compiled for the contract's types, without dispatch
+        self._arrays: tuple = ()  # the observation arrays the entry point was checked for
 
     def decide(self, obs: Observation) -> Decision:
-        dx, dy = self._kernel(
-            obs.time_s,
-            obs.relay_xy,
-            obs.heading,
-            obs.node_xy,
-            obs.csi,
-            obs.csi_time_s,
-            obs.rates_bps,
-            obs.throughput_bps,
-            obs.prev_throughput_bps,
-            self._params,
-            self._info.array,
-        )
+        _, t, xy, h, node, csi, csi_time, rates, psi, prev = obs
+        seen = self._arrays
+        call: Any
+        if (
+            seen
+            and xy is seen[0]
+            and h is seen[1]
+            and node is seen[2]
+            and csi is seen[3]
+            and (csi_time is seen[4] and rates is seen[5])
+        ):
+            # NOTE: the engine passes the same buffers every period; calling the compiled entry
+            # point for their (checked) types skips about a microsecond of numba's dispatch.
+            call = self._entry
+        else:
+            call = self._kernel
+            self._arrays = _contract_arrays(self._kernel, (xy, h, node, csi, csi_time, rates))
+            if self._arrays:
+                self._entry = _entry_point(self._kernel)
+        dx, dy = call(t, xy, h, node, csi, csi_time, rates, psi, prev, self._params, self._info.array)
         return Decision((dx, dy), self._info)
 
     def fused(self) -> FusedDecide:
         return FusedDecide(type(self).kernel, self._params, self._info)
+
+
+def _contract_arrays(kernel, arrays: tuple) -> tuple:
+    """``arrays`` if they have the contract's types (float64, C-contiguous; node_xy 2-D, the
+    rest 1-D) and the kernel is compiled for them, else ()."""
+    for i, a in enumerate(arrays):
+        if not (
+            type(a) is np.ndarray
+            and a.dtype == np.float64
+            and a.flags.c_contiguous
+            and a.ndim == (2 if i == 2 else 1)
+        ):
+            return ()
+    return arrays if _entry_point(kernel) is not None else ()
+
+
+def _entry_point(kernel):
+    """The kernel's compiled entry point for the contract's signature, if it has one."""
+    from relaysim.engine.state import DECIDE_SIGNATURE
+
+    overload = getattr(kernel, "overloads", {}).get(DECIDE_SIGNATURE.args)
+    return None if overload is None else overload.entry_point
 
 
 @runtime_checkable

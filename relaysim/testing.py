@@ -10,6 +10,8 @@ varied geometries (including a node directly below the relay, and stale reports)
 what the engine relies on: a ``name``, a :class:`~relaysim.strategy.Decision` with a finite,
 non-zero, two-component heading, info keys that stay fixed and values that are numbers,
 observation arrays left untouched, the same decisions for the same seed, and a short real run.
+A strategy with a compiled kernel (``fused()``) runs in both modes, which must give identical
+traces, and its kernel must honour the fused contract.
 It raises ``AssertionError`` listing every problem found.
 """
 
@@ -23,9 +25,10 @@ from typing import Any
 
 import numpy as np
 
-from relaysim.engine.run import make_context, simulate_with
+from relaysim.engine.run import make_context, simulate_with, with_run_settings
 from relaysim.engine.world import World
 from relaysim.errors import RelaysimError
+from relaysim.results import load_results
 from relaysim.scenario import Scenario, scenario_from_dict
 from relaysim.strategy import Decision, Observation
 
@@ -191,8 +194,33 @@ def _same(a: list, b: list) -> bool:
 
 
 def _short_run(factory, params, s: Scenario, problems: list[str]) -> None:
+    """A short real run; for a strategy with a compiled kernel, one in each mode, which must
+    give identical traces."""
+    modes = ("event", "fused") if callable(getattr(factory(**params), "fused", None)) else ("auto",)
+    traces = {}
     with tempfile.TemporaryDirectory() as out:
-        try:
-            simulate_with(factory(**params), s, out_dir=out)
-        except RelaysimError as exc:
-            problems.append(f"a short run failed: {exc}")
+        for mode in modes:
+            try:
+                simulate_with(
+                    factory(**params), with_run_settings(s, None, None, mode), out_dir=f"{out}/{mode}"
+                )
+            except RelaysimError as exc:
+                problems.append(f"a short run in {mode} mode failed: {exc}")
+                return
+            traces[mode] = load_results(f"{out}/{mode}").trace.sort_values("tick").reset_index(drop=True)
+    if len(modes) == 2:
+        event, fused = traces["event"], traces["fused"]
+        same = event.shape == fused.shape and all(
+            np.array_equal(event[c].to_numpy(), fused[c].to_numpy(), equal_nan=True)
+            for c in event.columns
+            if c in fused.columns
+        )
+        if not same or list(event.columns) != list(fused.columns):
+            differs = event.ne(fused).any(axis=1) & ~(event.isna() & fused.isna()).all(axis=1)
+            tick = int(event.tick[differs.to_numpy()].iloc[0]) if differs.any() else -1
+            problems.append(
+                "fused() and decide() disagree: a short run gives "
+                f"{event.throughput_bps.mean():.6g} bit/s in event mode and "
+                f"{fused.throughput_bps.mean():.6g} in fused mode (first recorded difference at "
+                f"control period {tick}); make decide() call the fused kernel (see KernelStrategy)"
+            )

@@ -21,6 +21,13 @@ CSI = {
         "relay.max_turn_rate_deg_s=null",
     ],
     "slow csi + latency between ticks": ["csi.period_s=0.03", "csi.latency_s=0.015"],
+    "csi between ticks": ["csi.period_s=0.015", "csi.allow_unaligned_period=true"],
+    "csi between ticks + latency + loss": [
+        "csi.period_s=0.025",
+        "csi.allow_unaligned_period=true",
+        "csi.latency_s=0.012",
+        "csi.loss_probability=0.2",
+    ],
 }
 CASES = [("paper-s2", st, name) for st in ("fixed", "capf", "capf-game") for name in CSI] + [
     (sc, st, "perfect") for sc in ("paper-s1", "paper-s3") for st in ("fixed", "capf", "capf-game")
@@ -54,7 +61,7 @@ def test_fused_and_event_modes_are_identical(tmp_path, scenario, strategy, csi):
 
 def test_auto_picks_fused_for_builtins_and_says_why(tiny, tmp_path):
     r = simulate(tiny, out_dir=tmp_path)
-    assert r.summary["mode"] == "fused" and "compiled kernels" in r.summary["mode_reason"]
+    assert r.summary["mode"] == "fused" and "compiled kernel" in r.summary["mode_reason"]
     assert pd.read_parquet(tmp_path / "summary")["mode"].tolist() == ["fused"]
 
 
@@ -104,12 +111,12 @@ def test_python_plugins_run_in_event_mode(tiny, tmp_path, plugin):
         simulate(tiny, strategy=f"{plugin}:PythonOnly", mode="fused", out_dir=tmp_path / "b")
 
 
-def test_unaligned_csi_falls_back_to_event_mode(tiny_dict, tmp_path):
+def test_csi_between_ticks_runs_fused(tiny_dict, tmp_path):
     from relaysim.scenario import scenario_from_dict
 
     tiny_dict["csi"] = {"period_s": 0.015, "allow_unaligned_period": True}
     r = simulate(scenario_from_dict(tiny_dict), out_dir=tmp_path)
-    assert r.summary["mode"] == "event" and "csi.period_s" in r.summary["mode_reason"]
+    assert r.summary["mode"] == "fused" and "compiled kernel" in r.summary["mode_reason"]
 
 
 def test_a_bad_compiled_decision_fails_the_same_way_in_both_modes(tiny, tmp_path, plugin):

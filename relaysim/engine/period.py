@@ -14,17 +14,18 @@ A period k runs in this order (the phases of :mod:`relaysim.engine.processes`):
    period (rates actually carried, running sums, report ages), turn within the limit, advance,
    and record the period if it is a recorded one.
 
-Event mode calls :func:`pre` (1 and 3) and :func:`post` (5) from Python around the strategy's
-``decide``; :func:`run_stretch` runs the same steps with the decision kernel for a stretch of
-periods in compiled code (fused mode), and the bench floor is :func:`run_stretch` over one block
-with nothing else around it. Nothing else knows the order of work within a period.
+Event mode calls :func:`pre` (1 and 3) for the first period of a stretch and then
+:func:`post_pre` (5, then 1 and 3 of the next period) from Python after each ``decide``;
+:func:`run_stretch` runs the same steps with the decision kernel for a stretch of periods in
+compiled code (fused mode), and the bench floor is :func:`run_stretch` over one block with
+nothing else around it. Nothing else knows the order of work within a period.
 """
 
 from __future__ import annotations
 
 import math
 
-from relaysim.compiled import kernel, step
+from relaysim.compiled import step
 from relaysim.engine.kernels import advance, receive, record_row, sense_at
 from relaysim.engine.state import (
     CSI_REP,
@@ -42,7 +43,7 @@ from relaysim.engine.state import (
 TRACE_INFO_OFFSET = 8  # len(relaysim.columns.TRACE_BASE): info values follow the base columns
 
 
-@kernel
+@step
 def csi_phase(st, tick):
     """Step 1: the CSI instant on this tick, if there is one."""
     t_us = tick * st.dt_us
@@ -63,17 +64,28 @@ def csi_phase(st, tick):
         st.planned, st.missing = receive(
             t_us / 1e6, csi, d, node_xy, st.recv_block[r], links, st.node_rep, st.table, st.range_m
         )
-    else:
-        m = st.measured
-        st.meas_tick[m] = tick
-        st.meas_csi[m] = csi
-        st.meas_d[m] = d
-        st.meas_xy[m] = node_xy
-        st.meas_recv[m] = st.recv_block[r]
-        st.measured = m + 1
+        return
+    # Keep the report for a delayed delivery. NOTE: element loops, not row assignments: those
+    # compile a shape check with string formatting that takes seconds to compile.
+    m = st.measured
+    st.meas_tick[m] = tick
+    meas_csi, meas_d, meas_xy, meas_recv, recv = (
+        st.meas_csi,
+        st.meas_d,
+        st.meas_xy,
+        st.meas_recv,
+        st.recv_block,
+    )
+    for i in range(csi.shape[0]):
+        meas_csi[m, i] = csi[i]
+        meas_d[m, i] = d[i]
+        meas_xy[m, i, 0] = node_xy[i, 0]
+        meas_xy[m, i, 1] = node_xy[i, 1]
+        meas_recv[m, i] = recv[r, i]
+    st.measured = m + 1
 
 
-@kernel
+@step
 def before_decision(st, tick):
     """Step 3: true link state for this tick (unless the CSI phase measured it); returns
     (ready, psi_k, psi_k-1): the strategy decides only when every node has reported."""
@@ -85,7 +97,7 @@ def before_decision(st, tick):
     return st.missing == 0, st.planned, st.prev
 
 
-@kernel
+@step
 def after_decision(st, tick, dx, dy, decided):
     """Step 5: fly the period towards ``(dx, dy)`` (keep the heading if not ``decided``) and
     record it. Returns the status: ``INVALID_HEADING`` (and nothing changed) if a decided
@@ -116,18 +128,32 @@ def after_decision(st, tick, dx, dy, decided):
     return st.status
 
 
-@kernel
+#: What :func:`post_pre` does after a period: nothing, the CSI phase of the next period only
+#: (deliveries are due before its control), or the next period's steps 1 and 3.
+NEXT_NONE, NEXT_CSI, NEXT_PERIOD = 0, 1, 2
+
+
+@step
 def pre(st, tick, do_csi):
-    """Steps 1 and 3 in one call (event mode): see :func:`csi_phase`, :func:`before_decision`."""
+    """Steps 1 (if ``do_csi``) and 3 of ``tick`` (event mode, the first period of a stretch)."""
     if do_csi:
         csi_phase(st, tick)
     return before_decision(st, tick)
 
 
-@kernel
-def post(st, tick, dx, dy, decided):
-    """Step 5 (event mode): see :func:`after_decision`."""
-    return after_decision(st, tick, dx, dy, decided)
+@step
+def post_pre(st, tick, dx, dy, decided, then):
+    """Step 5 of ``tick``, then (``then``) the next period's first steps: one compiled call per
+    period in event mode. Returns (status, ready, psi, prev) for the next period."""
+    status = after_decision(st, tick, dx, dy, decided)
+    if status != 0 or then == NEXT_NONE:
+        return status, False, 0.0, 0.0
+    if then == NEXT_CSI:
+        csi_phase(st, tick + 1)
+        return status, False, 0.0, 0.0
+    csi_phase(st, tick + 1)
+    ready, psi, prev = before_decision(st, tick + 1)
+    return status, ready, psi, prev
 
 
 @step

@@ -27,6 +27,7 @@ from __future__ import annotations
 import math
 from collections import deque
 from collections.abc import Callable, Mapping
+from concurrent.futures import Executor
 
 import numpy as np
 from simpy import Environment
@@ -76,16 +77,29 @@ def invalid_heading(strategy_name: str, tick: int, dx: float, dy: float) -> Stra
     )
 
 
-def motion(env: Environment, world: World, periods: int, dt_us: int, progress: Callable[[int], None] | None):
+def motion(
+    env: Environment,
+    world: World,
+    periods: int,
+    progress: Callable[[int], None] | None,
+    pool: Executor | None = None,
+):
+    """Install each block of control periods at its first tick; with a ``pool``, draw the next
+    block in it while the current one runs."""
     yield At(env, 0, MOTION)
     k = 0
+    ahead = None
     while k < periods:
-        block = min(BLOCK_PERIODS, periods - k)
-        world.fill_block(k, block)
+        size = min(BLOCK_PERIODS, periods - k)
+        world.install_block(ahead.result() if ahead is not None else world.draw_block(k, size))
+        nxt = k + size
+        ahead = None
+        if pool is not None and nxt < periods:
+            ahead = pool.submit(world.draw_block, nxt, min(BLOCK_PERIODS, periods - nxt))
         if progress is not None:
             progress(k)
-        k += block
-        yield At(env, block * dt_us, MOTION)
+        k = nxt
+        yield At(env, size * world.dt_us, MOTION)
 
 
 def off_tick_instants(world: World, end_us: int) -> list[int]:
@@ -142,14 +156,17 @@ class PythonDecisions:
         self.world, self.strategy, self.name = world, strategy, name
         self.on_first_decision = on_first_decision
         st = world.state
-        flag = np.bool_(True)
-        self._pre = bind(period.pre, st, 0, flag)
-        self._post = bind(period.post, st, 0, 0.0, 0.0, flag)
+        self._pre = bind(period.pre, st, 0, np.bool_(True))
+        self._post_pre = bind(period.post_pre, st, 0, 0.0, 0.0, np.bool_(True), 0)
         self._csi = bind(period.csi_phase, st, 0)
         self.first_info = None
         self.keys: tuple[str, ...] = ()
 
     def __call__(self, st, k: int, k_end: int, skip_csi: bool, csi_at_end: bool) -> int:
+        if k == k_end:  # only the CSI phase of k_end is due
+            if csi_at_end and not skip_csi:
+                self._csi(st, k_end)
+            return k_end
         world = self.world
         relay, links = world.relay, world.links
         relay_xy, heading = relay[X : Y + 1], relay[HX : HY + 1]
@@ -159,11 +176,13 @@ class PythonDecisions:
             links[CSI_TIME],
             links[RATES_REP],
         )
-        decide, pre, post = self.strategy.decide, self._pre, self._post
+        decide, post_pre = self.strategy.decide, self._post_pre
         dt_us, every, name = world.dt_us, world.scenario.record.every_periods, self.name
         new_observation = tuple.__new__  # NOTE: skips NamedTuple.__new__'s Python frame
+        last = k_end - 1
+        end_then = period.NEXT_CSI if csi_at_end else period.NEXT_NONE
+        ready, psi, prev = self._pre(st, k, not skip_csi)
         for k_ in range(k, k_end):
-            ready, psi, prev = pre(st, k_, k_ != k or not skip_csi)
             dx = dy = 0.0
             if ready:
                 t_s = k_ * dt_us / US
@@ -187,10 +206,11 @@ class PythonDecisions:
                     self.on_first_decision(info)
                 if k_ % every == 0:
                     self._copy_info(info)
-            if post(st, k_, dx, dy, ready):
+            status, ready, psi, prev = post_pre(
+                st, k_, dx, dy, ready, period.NEXT_PERIOD if k_ != last else end_then
+            )
+            if status:
                 return k_
-        if csi_at_end and (k_end != k or not skip_csi):
-            self._csi(st, k_end)
         return k_end
 
     def _copy_info(self, info) -> None:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -16,7 +17,7 @@ from relaysim.engine import processes as P
 from relaysim.engine.decision import bind_decision
 from relaysim.engine.period import run_stretch
 from relaysim.engine.state import RATE_SUM, set_recording, totals
-from relaysim.engine.world import STREAM_STRATEGY, World, build_channel, stream
+from relaysim.engine.world import BLOCK_PERIODS, STREAM_STRATEGY, World, build_channel, stream
 from relaysim.errors import ScenarioError, StrategyLoadError, StrategyRuntimeError
 from relaysim.recorder import Recorder
 from relaysim.scenario import Scenario
@@ -230,8 +231,10 @@ def build_world(s: Scenario, strat, name: str, mode: str) -> tuple[World, tuple[
 def _run_events(s: Scenario, world: World, runner, keys, name: str, rec: Recorder, progress) -> None:
     env = simpy.Environment()
     periods = s.duration.control_periods
-    env.process(P.motion(env, world, periods, world.dt_us, progress))
-    ctrl = env.process(P.control(env, world, runner, periods, rec, keys, name))
-    env.run(until=ctrl)
+    # One helper thread draws the next block of positions and fading while a block runs.
+    with ThreadPoolExecutor(1, thread_name_prefix="relaysim-motion") as pool:
+        env.process(P.motion(env, world, periods, progress, pool if periods > BLOCK_PERIODS else None))
+        ctrl = env.process(P.control(env, world, runner, periods, rec, keys, name))
+        env.run(until=ctrl)
     if progress is not None:
         progress(periods)

@@ -9,6 +9,7 @@ the relay, the links and the reports. It holds no SimPy objects.
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 
@@ -55,6 +56,18 @@ def build_channel(scenario: Scenario) -> ChannelModel:
         relay_altitude_m=scenario.relay.altitude_m,
         node_altitudes_m=np.array(alts, dtype=np.float64),
     )
+
+
+class Block(NamedTuple):
+    """One block of control periods: what the motion process draws for it."""
+
+    start: int  # first control period
+    periods: int
+    csi_first: int  # index of its first CSI instant
+    node_xy: np.ndarray  # (periods, n+1, 2)
+    fade: np.ndarray  # (periods, n+1) |g|^2
+    gain: np.ndarray  # (CSI instants, n+1) CSI estimation error factor
+    received: np.ndarray  # (CSI instants, n+1) report got through
 
 
 class World:
@@ -140,12 +153,15 @@ class World:
         """The first control period after the current block."""
         return self.block_start + self.block_periods
 
-    def fill_block(self, k0: int, periods: int) -> None:
-        """Positions, fading and CSI error and loss for control periods ``k0 .. k0+periods-1``."""
+    def draw_block(self, k0: int, periods: int) -> Block:
+        """Positions, fading and CSI error and loss for control periods ``k0 .. k0+periods-1``.
+
+        Touches nothing but the random streams, which only this method draws from, in block
+        order: so the motion process may draw the next block in a thread while the current one
+        runs (numpy and the fading kernel release the GIL), with the same results."""
         t = (k0 + np.arange(periods)) * self.dt_us / 1e6  # as the engine computes times
-        self.node_xy_block = np.ascontiguousarray(np.stack([p.positions(t) for p in self.paths], axis=1))
-        self.fade_block = np.ascontiguousarray(np.stack([f.next_block(periods) for f in self.fading], axis=1))
-        self.block_start, self.block_periods = k0, periods
+        node_xy = np.ascontiguousarray(np.stack([p.positions(t) for p in self.paths], axis=1))
+        fade = np.ascontiguousarray(np.stack([f.next_block(periods) for f in self.fading], axis=1))
         # CSI instants i (at i * csi_period) within [k0, k0 + periods) control periods.
         p_us = self.csi_period_us
         first = -(-k0 * self.dt_us // p_us)
@@ -162,9 +178,18 @@ class World:
             received = np.ascontiguousarray(
                 np.stack([r.random(count) >= self.loss_p for r in self.loss_rngs], axis=1)
             )
-        self.csi_first = first
-        self.csi_gain_block, self.csi_recv_block = gain, received
-        set_block(self.state, k0, first, self.node_xy_block, self.fade_block, gain, received)
+        return Block(k0, periods, first, node_xy, fade, gain, received)
+
+    def install_block(self, b: Block) -> None:
+        """Make ``b`` the current block (for Python and the compiled state)."""
+        self.block_start, self.block_periods, self.csi_first = b.start, b.periods, b.csi_first
+        self.node_xy_block, self.fade_block = b.node_xy, b.fade
+        self.csi_gain_block, self.csi_recv_block = b.gain, b.received
+        set_block(self.state, b.start, b.csi_first, b.node_xy, b.fade, b.gain, b.received)
+
+    def fill_block(self, k0: int, periods: int) -> None:
+        """Draw and install the block of control periods ``k0 .. k0+periods-1``."""
+        self.install_block(self.draw_block(k0, periods))
 
     def sense_between(self, t_s: float, tick: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(csi, distance, node positions) at a time between control ticks: mission UAVs on
