@@ -24,6 +24,7 @@ from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
+import pandas as pd
 
 from relaysim.engine.run import make_context, simulate_with, with_run_settings
 from relaysim.engine.world import World
@@ -210,14 +211,14 @@ def _short_run(factory, params, s: Scenario, problems: list[str]) -> None:
             traces[mode] = load_results(f"{out}/{mode}").trace.sort_values("tick").reset_index(drop=True)
     if len(modes) == 2:
         event, fused = traces["event"], traces["fused"]
-        same = event.shape == fused.shape and all(
-            np.array_equal(event[c].to_numpy(), fused[c].to_numpy(), equal_nan=True)
-            for c in event.columns
-            if c in fused.columns
-        )
-        if not same or list(event.columns) != list(fused.columns):
-            differs = event.ne(fused).any(axis=1) & ~(event.isna() & fused.isna()).all(axis=1)
-            tick = int(event.tick[differs.to_numpy()].iloc[0]) if differs.any() else -1
+        try:
+            pd.testing.assert_frame_equal(event, fused, check_exact=True)
+        except AssertionError:
+            common = [c for c in event.columns if c in fused.columns and event[c].dtype.kind == "f"]
+            n = min(len(event), len(fused))
+            a, b = event[common].iloc[:n].to_numpy(), fused[common].iloc[:n].to_numpy()
+            differs = ~((a == b) | (np.isnan(a) & np.isnan(b))).all(axis=1)
+            tick = int(event.tick.iloc[:n][differs].iloc[0]) if differs.any() else -1
             problems.append(
                 "fused() and decide() disagree: a short run gives "
                 f"{event.throughput_bps.mean():.6g} bit/s in event mode and "

@@ -66,7 +66,7 @@ def test_plugins_doc_fused_example_runs_identically_in_both_modes(tmp_path, monk
     from relaysim.results import load_results
     from relaysim.testing import check_strategy
 
-    code = [b for b in blocks("docs/plugins.md", "python") if "FusedDecide(" in b][0]
+    code = [b for b in blocks("docs/plugins.md", "python") if "KernelStrategy)" in b][0]
     (tmp_path / "doc_fused_plugin.py").write_text(code)
     monkeypatch.syspath_prepend(str(tmp_path))
     import doc_fused_plugin
@@ -74,7 +74,12 @@ def test_plugins_doc_fused_example_runs_identically_in_both_modes(tmp_path, monk
     check_strategy(doc_fused_plugin.WeakestLinkFused)
     traces = []
     for mode in ("event", "fused"):
-        r = simulate(tiny, strategy="doc_fused_plugin:WeakestLinkFused", mode=mode, out_dir=tmp_path / mode)
+        r = simulate(
+            tiny,
+            strategy="doc_fused_plugin:WeakestLinkFused",
+            mode=mode,
+            out_dir=tmp_path / mode,
+        )
         assert r.summary["mode"] == mode
         traces.append(load_results(tmp_path / mode).trace)
     pd.testing.assert_frame_equal(traces[0], traces[1])

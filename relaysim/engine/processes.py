@@ -304,7 +304,11 @@ def control(
                 elif rem and tick + 1 < limit:
                     k_end = tick + 1
             reset_stretch(st)
-            k_stop = runner(st, k, k_end, skip_csi, csi_at_end)
+            try:
+                k_stop = runner(st, k, k_end, skip_csi, csi_at_end)
+            except BaseException:
+                flush(stretch_result(st)[0])  # keep what was recorded before the failure
+                raise
             rows, measured, status, fail_dx, fail_dy = stretch_result(st)
             world.periods_done = k_stop
             flush(rows)
