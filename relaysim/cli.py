@@ -456,15 +456,8 @@ def bench(
         title=f"relaysim bench: {scenario}, record every {every}, median of {repeat} "
         f"({periods:,} periods event, {10 * periods:,} fused and floor)"
     )
-    for col in (
-        "strategy",
-        "event ns/period",
-        "fused ns/period",
-        "floor ns/period",
-        "fused / floor",
-        "event / floor",
-        "event / fused",
-    ):
+    t.caption = "ns per control period (median); ratios from this one run"
+    for col in ("strategy", "event ns", "fused ns", "floor ns", "fused/floor", "event/floor", "event/fused"):
         t.add_column(col, justify="right")
     for name, event, fused, floor in rows:
         if fused is None:
@@ -479,7 +472,7 @@ def bench(
             f"{event.median_ns / floor.median_ns:.1f}x",
             f"{event.median_ns / fused.median_ns:.1f}x",
         )
-    out.print(t)
+    Console(width=max(out.width, 100)).print(t)  # the seven columns need more than 80
     if full:
         from relaysim.scenario import find_scenario, load_scenario
 

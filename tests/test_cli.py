@@ -12,10 +12,21 @@ from relaysim.cli import cli
 
 from .conftest import run_cli
 
-COMMANDS = ["run", "validate", "strategies", "bench", "schema"]
+COMMANDS = [
+    "run",
+    "compare",
+    "sweep",
+    "query",
+    "report",
+    "validate",
+    "strategies",
+    "bench",
+    "cache",
+    "schema",
+]
 
 
-@pytest.mark.parametrize("command", [[], *[[c] for c in COMMANDS]])
+@pytest.mark.parametrize("command", [[], *[[c] for c in COMMANDS], ["cache", "clear"]])
 def test_help_everywhere(command):
     result = CliRunner().invoke(cli, [*command, "--help"])
     assert result.exit_code == 0 and "Usage:" in result.output
@@ -76,7 +87,16 @@ def test_bench_small():
         ],
     )
     assert result.exit_code == 0, result.output
-    for text in ("event", "fused", "floor", "capf", "fixed"):
+    for text in (
+        "event ns",
+        "fused ns",
+        "floor ns",
+        "fused/floor",
+        "event/floor",
+        "event/fused",
+        "capf",
+        "fixed",
+    ):
         assert text in result.output
 
 
