@@ -138,9 +138,9 @@ def csi_between_ticks(env: Environment, world: World, deliveries: Deliveries, in
         tick = t_us // world.dt_us
         t_s = t_us / US
         h, d, xy = world.sense_between(t_s, tick)
-        r = t_us // world.csi_period_us - world.csi_first
-        csi = h * world.csi_gain_block[r]
-        received = world.csi_recv_block[r].copy()
+        r = t_us // world.csi_period_us - world.block.csi_first
+        csi = h * world.block.gain[r]
+        received = world.block.received[r].copy()
         if world.latency_us == 0:
             period.deliver(world.state, t_s, csi, d, xy, received)
         else:
@@ -315,10 +315,7 @@ def control(
             if status:
                 raise invalid_heading(strategy_name, k_stop, fail_dx, fail_dy)
             for m in range(measured):
-                t_us = int(world.meas_tick[m]) * dt_us
-                report = (t_us / US, world.meas_csi[m].copy(), world.meas_d[m].copy(),
-                          world.meas_xy[m].copy(), world.meas_recv[m].copy())  # fmt: skip
-                deliveries.send(t_us, report)
+                deliveries.send(*world.measured.report(m, dt_us))
             k, skip_csi = k_stop, csi_at_end
             yield At(env, k * dt_us - now, CONTROL if csi_at_end else CSI)
         world.periods_done = periods

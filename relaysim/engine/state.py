@@ -142,7 +142,7 @@ def new_state(
     relay: np.ndarray,
     links: np.ndarray,
     node_rep: np.ndarray,
-    measured: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+    measured: tuple,
     decide,
     params: np.ndarray,
     info: np.ndarray,

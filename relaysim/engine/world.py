@@ -70,6 +70,22 @@ class Block(NamedTuple):
     received: np.ndarray  # (CSI instants, n+1) report got through
 
 
+class Measured(NamedTuple):
+    """Reports measured on a tick in the current stretch, awaiting a delayed delivery."""
+
+    tick: np.ndarray  # (m,) control period of the measurement
+    csi: np.ndarray  # (m, n+1) as reported (with its estimation error)
+    distance: np.ndarray  # (m, n+1)
+    node_xy: np.ndarray  # (m, n+1, 2)
+    received: np.ndarray  # (m, n+1) the report got through
+
+    def report(self, i: int, dt_us: int) -> tuple[int, tuple]:
+        """(measurement time in µs, the report as ``deliver`` takes it) of entry ``i``, copied."""
+        t_us = int(self.tick[i]) * dt_us
+        return t_us, (t_us / 1e6, self.csi[i].copy(), self.distance[i].copy(), self.node_xy[i].copy(),
+                      self.received[i].copy())  # fmt: skip
+
+
 class World:
     """What one run needs: the nodes' paths, the channel and its random streams, the relay and
     link arrays (Python's view of them) and the compiled state that shares them."""
@@ -93,13 +109,10 @@ class World:
         self.err_db, self.loss_p = s.csi.error_db, s.csi.loss_probability
         self.err_rngs = [stream(s.seed, STREAM_CSI_ERROR, i) for i in range(n)] if self.err_db > 0 else None
         self.loss_rngs = [stream(s.seed, STREAM_CSI_LOSS, i) for i in range(n)] if self.loss_p > 0 else None
-        # The current block (see fill_block): mission positions, fading, CSI error and loss.
-        self.block_start = 0
-        self.block_periods = 0
-        self.csi_first = 0
-        self.node_xy_block = np.zeros((0, n, 2))
-        self.fade_block = np.zeros((0, n))
-        self.csi_gain_block = np.ones((0, n))
+        # The current block (see draw_block): mission positions, fading, CSI error and loss.
+        self.block = Block(
+            0, 0, 0, np.zeros((0, n, 2)), np.zeros((0, n)), np.ones((0, n)), np.ones((0, n), bool)
+        )
         # The relay and the links, shared with the compiled state (slot and row names: state.py).
         heading = math.radians(s.relay.start_heading_deg)
         x, y = map(float, s.relay.start_xy_m)
@@ -112,10 +125,13 @@ class World:
         self.rows_capacity = rows_capacity
         # Reports measured on a tick, awaiting a delayed delivery (at most latency / period + 1).
         m = self.latency_us // self.csi_period_us + 2
-        self.meas_tick = np.zeros(m, dtype=np.int64)
-        self.meas_csi, self.meas_d = np.zeros((m, n)), np.zeros((m, n))
-        self.meas_xy = np.zeros((m, n, 2))
-        self.meas_recv = np.zeros((m, n), dtype=np.bool_)
+        self.measured = Measured(
+            np.zeros(m, dtype=np.int64),
+            np.zeros((m, n)),
+            np.zeros((m, n)),
+            np.zeros((m, n, 2)),
+            np.zeros((m, n), bool),
+        )
         self.periods_done = 0
         turn = s.relay.max_turn_rate_rad_s
         self.info = np.full(info_size, np.nan)
@@ -135,7 +151,7 @@ class World:
             relay=self.relay,
             links=self.links,
             node_rep=self.node_rep,
-            measured=(self.meas_tick, self.meas_csi, self.meas_d, self.meas_xy, self.meas_recv),
+            measured=self.measured,
             decide=held_heading() if decide is None else decide,
             params=np.zeros(0) if params is None else params,
             info=self.info,
@@ -151,7 +167,7 @@ class World:
     @property
     def block_end(self) -> int:
         """The first control period after the current block."""
-        return self.block_start + self.block_periods
+        return self.block.start + self.block.periods
 
     def draw_block(self, k0: int, periods: int) -> Block:
         """Positions, fading and CSI error and loss for control periods ``k0 .. k0+periods-1``.
@@ -182,9 +198,7 @@ class World:
 
     def install_block(self, b: Block) -> None:
         """Make ``b`` the current block (for Python and the compiled state)."""
-        self.block_start, self.block_periods, self.csi_first = b.start, b.periods, b.csi_first
-        self.node_xy_block, self.fade_block = b.node_xy, b.fade
-        self.csi_gain_block, self.csi_recv_block = b.gain, b.received
+        self.block = b
         set_block(self.state, b.start, b.csi_first, b.node_xy, b.fade, b.gain, b.received)
 
     def fill_block(self, k0: int, periods: int) -> None:
@@ -203,7 +217,7 @@ class World:
             r[Y0] + (r[Y] - r[Y0]) * frac,
             xy,
             self.channel.dz2,
-            self.fade_block[tick - self.block_start],
+            self.block.fade[tick - self.block.start],
             self.channel.params,
             h,
             d,
