@@ -107,7 +107,7 @@ def run(scenario, strategy, seed, overrides, out_dir, mode, quiet):
     from relaysim.scenario import find_scenario, load_scenario
 
     path = find_scenario(scenario)
-    s = load_scenario(path, overrides)
+    s = load_scenario(path, overrides, imports=(strategy,) if strategy else ())
     total = s.duration.control_periods
     started = time.perf_counter()
     if quiet:
@@ -199,8 +199,8 @@ def compare(scenario, names, replications, first_seed, jobs, scheduler, executor
     from relaysim.experiment import compare_table, run_comparison
     from relaysim.scenario import find_scenario, load_scenario
 
-    s = load_scenario(find_scenario(scenario), overrides)
     strategies = [n.strip() for n in names.split(",") if n.strip()]
+    s = load_scenario(find_scenario(scenario), overrides, imports=strategies)
     if len(strategies) < 2:
         raise click.UsageError("give at least two strategies, e.g. --strategies fixed,capf")
     for name in strategies:

@@ -136,7 +136,12 @@ def compare_table(
     summary = summary[(summary.scenario == scenario_name) & summary.seed.isin(seeds)]
     trace = read_table(out_dir, "trace", columns=["scenario", "strategy", "seed", "tick", "throughput_bps"])
     trace = trace[(trace.scenario == scenario_name) & trace.seed.isin(seeds)]
-    return paired_table(summary, trace, strategies)
+    from relaysim.recorder import partition_value
+
+    stored = [partition_value(st) for st in strategies]  # names as the partitions hold them
+    table = paired_table(summary, trace, stored)
+    table["strategy"] = table["strategy"].map(dict(zip(stored, strategies, strict=True)))
+    return table
 
 
 # Sweeps ----------------------------------------------------------------------------------------
@@ -184,7 +189,13 @@ def plan_sweep(path: str | Path) -> list[PlannedRun]:
     import json
 
     from relaysim.errors import ScenarioError
-    from relaysim.scenario import apply_override, read_yaml, resolve_extends, scenario_from_dict
+    from relaysim.scenario import (
+        apply_override,
+        check_strategy_names,
+        read_yaml,
+        resolve_extends,
+        scenario_from_dict,
+    )
 
     doc, folder = load_sweep(path)
     base_path = folder / doc["base"]
@@ -198,6 +209,8 @@ def plan_sweep(path: str | Path) -> list[PlannedRun]:
     strategies = doc["strategies"]
     if isinstance(strategies, str):
         strategies = [s.strip() for s in strategies.split(",")]
+    for strategy in strategies:
+        check_strategy_names({"strategy": strategy}, f"{path}: strategies")
     replications = int(doc.get("replications", 1))
     runs = []
     base = resolve_extends(read_yaml(base_path), base_path)
@@ -212,6 +225,7 @@ def plan_sweep(path: str | Path) -> list[PlannedRun]:
             point_id = hashlib.sha256(json.dumps(point, sort_keys=True).encode()).hexdigest()[:8]
             base_name = doc.get("name", raw.get("name", "sweep"))
             raw["name"] = f"{base_name}.{point_id}" if point else base_name
+            check_strategy_names(raw, f"{path} at {point}")
             s = scenario_from_dict(raw, source=f"{path} at {point}")
             seed0 = int(doc.get("seed", s.seed))
             for strategy in strategies:

@@ -37,10 +37,15 @@ SCHEMA_VERSION = 1
 TABLES = ("trace", "links", "summary", "link_summary")
 
 
+def partition_value(strategy: str) -> str:
+    """How a strategy name appears in partition paths and read-back tables: a ``module:Class``
+    strategy becomes ``module.Class``."""
+    return re.sub(r"[^A-Za-z0-9_.-]", ".", strategy)
+
+
 def partition(scenario: str, strategy: str, seed: int) -> str:
-    """The Hive partition path of a run; a ``module:Class`` strategy becomes ``module.Class``."""
-    safe = re.sub(r"[^A-Za-z0-9_.-]", ".", strategy)
-    return f"scenario={scenario}/strategy={safe}/seed={seed}"
+    """The Hive partition path of a run (see :func:`partition_value`)."""
+    return f"scenario={scenario}/strategy={partition_value(strategy)}/seed={seed}"
 
 
 def write_atomic(path: Path, write) -> None:

@@ -265,15 +265,45 @@ class Scenario(_Model):
 # Loading ------------------------------------------------------------------------------------
 
 
-def load_scenario(path: str | Path, overrides: typing.Sequence[str] = ()) -> Scenario:
-    """Read, override and validate a scenario file. Raises :class:`ScenarioError`."""
+def load_scenario(
+    path: str | Path, overrides: typing.Sequence[str] = (), *, imports: typing.Collection[str] = ()
+) -> Scenario:
+    """Read, override and validate a scenario file. Raises :class:`ScenarioError`.
+
+    A file (and ``--set``) names strategies by registered name only: a ``module:attr`` name
+    would import code, and is accepted only if it is in ``imports``, the names the person asked
+    for on the command line (see :func:`check_strategy_names`)."""
     path = Path(path)
     raw = resolve_extends(read_yaml(path), path)
     if path.suffix == ".json":
         raw.pop("derived", None)  # a run's stored scenario.json: re-run it exactly
     for item in overrides:
         apply_override(raw, item)
+    check_strategy_names(raw, str(path), imports)
     return scenario_from_dict(raw, source=str(path))
+
+
+def check_strategy_names(raw: dict[str, Any], source: str, imports: typing.Collection[str] = ()) -> None:
+    """Refuse ``module:attr`` strategy names (``strategy`` and ``strategy_params`` keys) in a
+    file: importing a module runs its code, which a data file must never be able to ask for.
+    Names in ``imports`` (asked for on the command line) and registered names pass."""
+    names = []
+    if isinstance(raw.get("strategy"), str):
+        names.append(("strategy", raw["strategy"]))
+    params = raw.get("strategy_params")
+    if isinstance(params, dict):
+        names += [(f"strategy_params.{key}", key) for key in params if isinstance(key, str)]
+    for where, name in names:
+        if ":" in name and name not in imports:
+            from relaysim import registry
+
+            if name in registry.available():
+                continue
+            raise ScenarioError(
+                f"{source}: {where}: '{name}' would import code; files name strategies only by their "
+                f"registered name (see `relaysim strategies`); to run a class from a module, ask for "
+                f"it on the command line: --strategy {name}"
+            )
 
 
 def read_yaml(path: Path) -> dict[str, Any]:
