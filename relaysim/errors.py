@@ -42,3 +42,8 @@ class StrategyRuntimeError(RelaysimError, RuntimeError):
 
 class ResultsError(RelaysimError, OSError):
     """A results folder cannot be written, or what is in it cannot be read."""
+
+
+#: What plugin code may raise or do that ends its run as failed (with one line naming the
+#: strategy): any exception, and ``sys.exit()``. Ctrl-C (KeyboardInterrupt) still stops relaysim.
+PLUGIN_ERRORS: tuple[type[BaseException], ...] = (Exception, SystemExit)

@@ -271,6 +271,8 @@ def _sweep_one(args) -> tuple[str, str | None]:
         )
     except RelaysimError as exc:
         return run_id, str(exc)
+    except Exception as exc:  # noqa: BLE001 - a sweep records any failure of a run and goes on
+        return run_id, f"internal error: {type(exc).__name__}: {exc}"
     return run_id, None
 
 

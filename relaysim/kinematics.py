@@ -25,6 +25,12 @@ def steer(hx: float, hy: float, dx: float, dy: float, max_turn_rad: float) -> tu
     """New unit heading after turning from ``(hx, hy)`` towards ``(dx, dy)`` by at most
     ``max_turn_rad`` (``inf`` for no limit). ``(dx, dy)`` must be finite and non-zero."""
     norm = math.sqrt(dx * dx + dy * dy)
+    if not (1e-150 < norm < 1e150):
+        # NOTE: squaring overflows (1e308) or underflows (5e-324) here: scale first. Only on
+        # this rare path, so ordinary headings keep their exact arithmetic.
+        m = max(abs(dx), abs(dy))
+        dx, dy = dx / m, dy / m
+        norm = math.sqrt(dx * dx + dy * dy)
     ux, uy = dx / norm, dy / norm
     delta = math.atan2(hx * uy - hy * ux, hx * ux + hy * uy)
     if abs(delta) <= max_turn_rad:

@@ -15,7 +15,7 @@ from functools import cache
 from importlib.metadata import EntryPoint, entry_points
 from typing import Any
 
-from relaysim.errors import StrategyLoadError, StrategyNotFoundError
+from relaysim.errors import PLUGIN_ERRORS, StrategyLoadError, StrategyNotFoundError
 
 GROUP = "relaysim.strategies"
 
@@ -80,12 +80,12 @@ def load(name: str) -> Any:
         module, _, attr = name.partition(":")
         try:
             return getattr(importlib.import_module(module), attr)
-        except Exception as exc:  # noqa: BLE001 - report any import failure in one line
+        except PLUGIN_ERRORS as exc:  # report any import failure (or exit) in one line
             raise StrategyLoadError(f"cannot load strategy '{name}': {type(exc).__name__}: {exc}") from None
     ep = _lookup(name)
     try:
         return ep.load()
-    except Exception as exc:  # noqa: BLE001
+    except PLUGIN_ERRORS as exc:
         raise StrategyLoadError(
             f"strategy '{name}' (entry point {ep.value}) failed to load: {type(exc).__name__}: {exc}"
         ) from None
@@ -100,6 +100,8 @@ def create(name: str, params: dict[str, Any] | None = None) -> Any:
         raise StrategyLoadError(f"strategy '{name}' rejected its parameters {params or {}}: {exc}") from None
     except ValueError as exc:
         raise StrategyLoadError(f"strategy '{name}': {exc}") from None
+    except PLUGIN_ERRORS as exc:
+        raise StrategyLoadError(f"strategy '{name}' failed to build: {type(exc).__name__}: {exc}") from None
     for attr in ("reset", "decide"):
         if not callable(getattr(strategy, attr, None)):
             raise StrategyLoadError(f"strategy '{name}' has no {attr}() method")

@@ -85,6 +85,17 @@ class Decision(NamedTuple):
     info: Mapping[str, float] = _NO_INFO
 
 
+def info_number(key: str, value) -> float:
+    """An info value as the float that is recorded, or ValueError naming the key: a bool, int
+    or float (numpy's too) that fits a float; not a string, None, a container or a complex."""
+    if isinstance(value, bool | int | float | np.floating | np.integer):
+        try:
+            return float(value)
+        except OverflowError:
+            pass
+    raise ValueError(f"Decision.info[{key!r}] = {value!r:.60} is not a number (a float is recorded)")
+
+
 class InfoBuffer(Mapping[str, float]):
     """Fixed-key diagnostics backed by a float array the strategy updates in place.
 

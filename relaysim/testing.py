@@ -31,7 +31,7 @@ from relaysim.engine.world import World
 from relaysim.errors import RelaysimError
 from relaysim.results import load_results
 from relaysim.scenario import Scenario, scenario_from_dict
-from relaysim.strategy import Decision, Observation
+from relaysim.strategy import Decision, Observation, info_number
 
 CHECK_SCENARIO: dict[str, Any] = {
     "name": "check-strategy",
@@ -181,9 +181,9 @@ def _decision_problem(d: Any) -> str | None:
         if not isinstance(key, str):
             return f"Decision.info key {key!r} is not a string"
         try:
-            float(value)
-        except (TypeError, ValueError):
-            return f"Decision.info[{key!r}] = {value!r} is not a number"
+            info_number(key, value)
+        except ValueError as exc:
+            return str(exc)
     return None
 
 

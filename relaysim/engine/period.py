@@ -128,6 +128,23 @@ def after_decision(st, tick, dx, dy, decided):
     return st.status
 
 
+@step
+def expose(st):
+    """Copy what a Python strategy may see into its observation arrays (element loops: cheap,
+    and the strategy can write into them without touching the state)."""
+    relay, links = st.relay, st.links
+    st.obs_xy[0], st.obs_xy[1] = relay[X], relay[Y]
+    st.obs_heading[0], st.obs_heading[1] = relay[HX], relay[HY]
+    node, obs_node = st.node_rep, st.obs_node
+    csi, when, rates = st.obs_csi, st.obs_time, st.obs_rates
+    for i in range(csi.shape[0]):
+        obs_node[i, 0] = node[i, 0]
+        obs_node[i, 1] = node[i, 1]
+        csi[i] = links[CSI_REP, i]
+        when[i] = links[CSI_TIME, i]
+        rates[i] = links[RATES_REP, i]
+
+
 #: What :func:`post_pre` does after a period: nothing, the CSI phase of the next period only
 #: (deliveries are due before its control), or the next period's steps 1 and 3.
 NEXT_NONE, NEXT_CSI, NEXT_PERIOD = 0, 1, 2
@@ -138,7 +155,10 @@ def pre(st, tick, do_csi):
     """Steps 1 (if ``do_csi``) and 3 of ``tick`` (event mode, the first period of a stretch)."""
     if do_csi:
         csi_phase(st, tick)
-    return before_decision(st, tick)
+    ready, psi, prev = before_decision(st, tick)
+    if ready:
+        expose(st)
+    return ready, psi, prev
 
 
 @step
@@ -153,6 +173,8 @@ def post_pre(st, tick, dx, dy, decided, then):
         return status, False, 0.0, 0.0
     csi_phase(st, tick + 1)
     ready, psi, prev = before_decision(st, tick + 1)
+    if ready:
+        expose(st)
     return status, ready, psi, prev
 
 

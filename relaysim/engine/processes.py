@@ -35,21 +35,10 @@ from simpy.events import Event
 
 from relaysim.compiled import bind
 from relaysim.engine import period
-from relaysim.engine.state import (
-    CSI_REP,
-    CSI_TIME,
-    HX,
-    HY,
-    RATES_REP,
-    X,
-    Y,
-    reset_stretch,
-    set_recording,
-    stretch_result,
-)
+from relaysim.engine.state import observation_arrays, reset_stretch, set_recording, stretch_result
 from relaysim.engine.world import BLOCK_PERIODS, World
-from relaysim.errors import StrategyRuntimeError
-from relaysim.strategy import Decision, InfoBuffer, Observation
+from relaysim.errors import PLUGIN_ERRORS, StrategyRuntimeError
+from relaysim.strategy import Decision, InfoBuffer, Observation, info_number
 
 MOTION, CSI, DELIVERY, CONTROL = 1, 2, 3, 4
 US = 1_000_000
@@ -150,11 +139,10 @@ def csi_between_ticks(env: Environment, world: World, deliveries: Deliveries, in
 class PythonDecisions:
     """Event mode's stretch: the period steps called from Python around ``strategy.decide``."""
 
-    def __init__(
-        self, world: World, strategy, name: str, on_first_decision: Callable[[object], None]
-    ) -> None:
+    def __init__(self, world: World, strategy, name: str) -> None:
         self.world, self.strategy, self.name = world, strategy, name
-        self.on_first_decision = on_first_decision
+        #: Called with the info keys of the first decision (set by the control process).
+        self.on_first_decision: Callable[[tuple[str, ...]], None] = lambda keys: None
         st = world.state
         self._pre = bind(period.pre, st, 0, np.bool_(True))
         self._post_pre = bind(period.post_pre, st, 0, 0.0, 0.0, np.bool_(True), 0)
@@ -168,14 +156,8 @@ class PythonDecisions:
                 self._csi(st, k_end)
             return k_end
         world = self.world
-        relay, links = world.relay, world.links
-        relay_xy, heading = relay[X : Y + 1], relay[HX : HY + 1]
-        node_rep, csi_rep, csi_time, rates_rep = (
-            world.node_rep,
-            links[CSI_REP],
-            links[CSI_TIME],
-            links[RATES_REP],
-        )
+        # Copies of the state, refreshed by the steps: what the strategy writes into them is lost.
+        relay_xy, heading, node_rep, csi_rep, csi_time, rates_rep = observation_arrays(st)
         decide, post_pre = self.strategy.decide, self._post_pre
         dt_us, every, name = world.dt_us, world.scenario.record.every_periods, self.name
         new_observation = tuple.__new__  # NOTE: skips NamedTuple.__new__'s Python frame
@@ -198,14 +180,14 @@ class PythonDecisions:
                         dx, dy = float(h[0]), float(h[1])
                     else:
                         dx, dy = _direction(decision)
-                except Exception as exc:  # noqa: BLE001 - any plugin failure stops the run
+                    info = decision.info
+                    if self.first_info is None:
+                        self.first_info = info
+                        self.on_first_decision(_info_keys(info))
+                    if k_ % every == 0:
+                        self._copy_info(info)
+                except PLUGIN_ERRORS as exc:  # any plugin failure (or exit) stops the run
                     raise StrategyRuntimeError(name, k_, f"{type(exc).__name__}: {exc}") from exc
-                info = decision.info
-                if self.first_info is None:
-                    self.first_info = info
-                    self.on_first_decision(info)
-                if k_ % every == 0:
-                    self._copy_info(info)
             status, ready, psi, prev = post_pre(
                 st, k_, dx, dy, ready, period.NEXT_PERIOD if k_ != last else end_then
             )
@@ -220,9 +202,21 @@ class PythonDecisions:
             out[:] = info.array
         elif isinstance(info, Mapping):
             for c, key in enumerate(self.keys):
-                out[c] = float(info.get(key, math.nan))
+                out[c] = info_number(key, info.get(key, math.nan))
         else:
-            out[:] = math.nan
+            raise TypeError(f"Decision.info must be a mapping of numbers, got {type(info).__name__}")
+
+
+def _info_keys(info) -> tuple[str, ...]:
+    """The info keys of a first decision (ValueError / TypeError saying what is wrong)."""
+    if not isinstance(info, Mapping):
+        raise TypeError(f"Decision.info must be a mapping of numbers, got {type(info).__name__}")
+    keys = tuple(info)
+    for key in keys:
+        if not isinstance(key, str):
+            raise TypeError(f"Decision.info key {key!r} is not a string")
+        info_number(key, info[key])
+    return keys
 
 
 def control(
@@ -261,9 +255,8 @@ def control(
             return
         recorder.append(trace, links, keys)
 
-    def first_decision(info) -> None:
+    def first_decision(new_keys: tuple[str, ...]) -> None:
         nonlocal keys
-        new_keys = tuple(info)
         rows = stretch_result(st)[0]
         flush(rows)
         keys = new_keys

@@ -18,10 +18,10 @@ from relaysim.engine.decision import bind_decision
 from relaysim.engine.period import run_stretch
 from relaysim.engine.state import RATE_SUM, set_recording, totals
 from relaysim.engine.world import BLOCK_PERIODS, STREAM_STRATEGY, World, build_channel, stream
-from relaysim.errors import ScenarioError, StrategyLoadError, StrategyRuntimeError
+from relaysim.errors import PLUGIN_ERRORS, ScenarioError, StrategyLoadError, StrategyRuntimeError
 from relaysim.recorder import Recorder
 from relaysim.scenario import Scenario
-from relaysim.strategy import FusedDecide, StrategyContext
+from relaysim.strategy import FusedDecide, InfoBuffer, StrategyContext
 
 
 @dataclass(frozen=True, slots=True)
@@ -146,14 +146,14 @@ def simulate_with(
     try:
         try:
             strat.reset(ctx)
-        except Exception as exc:  # noqa: BLE001
+        except PLUGIN_ERRORS as exc:
             raise StrategyRuntimeError(name, 0, f"reset() raised {type(exc).__name__}: {exc}") from exc
         mode, reason = choose_mode(s, strat, name)
         world, keys = build_world(s, strat, name, mode)
         if mode == "fused":
             runner = bind(run_stretch, world.state, 0, 0, False, False)
         else:
-            runner = P.PythonDecisions(world, strat, name, lambda info: None)
+            runner = P.PythonDecisions(world, strat, name)
         _run_events(s, world, runner, keys, name, rec, progress)
     except BaseException as exc:
         rec.fail(exc)
@@ -214,14 +214,26 @@ def build_world(s: Scenario, strat, name: str, mode: str) -> tuple[World, tuple[
     it with the strategy's info keys (None in event mode: known at the first decision)."""
     if mode != "fused":
         return World(s), None
-    fused = strat.fused()
+    try:
+        fused = strat.fused()
+    except PLUGIN_ERRORS as exc:
+        raise StrategyLoadError(f"strategy '{name}': fused() raised {type(exc).__name__}: {exc}") from None
     if not isinstance(fused, FusedDecide):
-        raise StrategyLoadError(f"strategy '{name}': fused() must return a relaysim FusedDecide")
-    bound = bind_decision(fused.kernel, name)
-    params = np.ascontiguousarray(fused.params, dtype=np.float64)
-    info = fused.info.array
-    if info.dtype != np.float64 or not info.flags.c_contiguous:
+        raise StrategyLoadError(
+            f"strategy '{name}': fused() must return a relaysim FusedDecide, got {type(fused).__name__}"
+        )
+    if not isinstance(fused.info, InfoBuffer):
         raise StrategyLoadError(f"strategy '{name}': FusedDecide.info must be an InfoBuffer")
+    try:
+        params = np.ascontiguousarray(fused.params, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise StrategyLoadError(f"strategy '{name}': FusedDecide.params must be numbers: {exc}") from None
+    if params.ndim != 1:
+        raise StrategyLoadError(
+            f"strategy '{name}': FusedDecide.params must be a 1-D array, got {params.shape}"
+        )
+    bound = bind_decision(fused.kernel, name)
+    info = fused.info.array
     world = World(s, decide=bound, params=params, info_size=len(info))
     set_recording(world.state, world.trace_out, world.links_out, info)
     world.info = info

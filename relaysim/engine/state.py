@@ -84,6 +84,13 @@ FIELDS = (
     ("decide", types.FunctionType(DECIDE_SIGNATURE)),
     ("params", _v),
     ("info", _v),  # the strategy's diagnostics of the latest decision
+    # What a Python strategy is handed (event mode): copies, so it cannot write into the state.
+    ("obs_xy", _v),  # relay position
+    ("obs_heading", _v),
+    ("obs_node", _m),  # reported node positions
+    ("obs_csi", _v),
+    ("obs_time", _v),  # when each report was measured
+    ("obs_rates", _v),
     # Recording: rows of the current stretch.
     ("rows", i8),
     ("trace_out", _m),
@@ -129,6 +136,9 @@ def _new_state(
     st.decided, st.status, st.fail_dx, st.fail_dy = False, 0, 0.0, 0.0
     st.decide, st.params, st.info = decide, params, info
     st.rows, st.trace_out, st.links_out = 0, trace_out, links_out
+    n = dz2.shape[0]
+    st.obs_xy, st.obs_heading, st.obs_node = np.empty(2), np.empty(2), np.empty((n, 2))
+    st.obs_csi, st.obs_time, st.obs_rates = np.empty(n), np.empty(n), np.empty(n)
     return st
 
 
@@ -200,6 +210,13 @@ def reset_stretch(st):
 def stretch_result(st):
     """(rows recorded, reports measured for later delivery, status, failed dx, failed dy)."""
     return st.rows, st.measured, st.status, st.fail_dx, st.fail_dy
+
+
+@step
+def observation_arrays(st):
+    """The arrays a Python strategy is handed, (relay_xy, heading, node_xy, csi, csi_time_s,
+    rates_bps): copies of the state, refreshed by the event-mode steps every period."""
+    return st.obs_xy, st.obs_heading, st.obs_node, st.obs_csi, st.obs_time, st.obs_rates
 
 
 @step
