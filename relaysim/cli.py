@@ -196,13 +196,14 @@ def compare(scenario, names, replications, first_seed, jobs, scheduler, executor
 
     scheduler = _scheduler(executor, scheduler)
     from relaysim import registry
-    from relaysim.experiment import compare_table, run_comparison
+    from relaysim.experiment import check_strategies, compare_table, run_comparison
     from relaysim.scenario import find_scenario, load_scenario
 
     strategies = [n.strip() for n in names.split(",") if n.strip()]
     s = load_scenario(find_scenario(scenario), overrides, imports=strategies)
     if len(strategies) < 2:
         raise click.UsageError("give at least two strategies, e.g. --strategies fixed,capf")
+    check_strategies(strategies)
     for name in strategies:
         registry.load(name)
     seed0 = s.seed if first_seed is None else first_seed

@@ -86,6 +86,18 @@ def _run_one(args) -> None:
     simulate(Scenario.model_validate_json(scenario_json), strategy=strategy, seed=seed, out_dir=out_dir)
 
 
+def check_strategies(strategies: list[str]) -> None:
+    """Refuse a comparison that names a strategy twice: both would write the same partitions."""
+    twice = sorted({n for n in strategies if strategies.count(n) > 1})
+    if twice:
+        from relaysim.errors import ScenarioError
+
+        raise ScenarioError(
+            f"strategy '{twice[0]}' is listed twice: each strategy runs once per seed "
+            "(to compare parameter settings, use a sweep)"
+        )
+
+
 def run_comparison(
     scenario: Scenario,
     strategies: list[str],
@@ -96,6 +108,7 @@ def run_comparison(
     scheduler: str | None = None,
 ) -> None:
     """Run every strategy on every seed into one results folder."""
+    check_strategies(strategies)
     work = [(scenario.model_dump_json(), st, seed, str(out_dir)) for seed in seeds for st in strategies]
     for _ in map_unordered(_run_one, work, jobs, scheduler):
         if progress is not None:
@@ -222,7 +235,12 @@ def plan_sweep(path: str | Path) -> list[PlannedRun]:
                 apply_override(raw, item)
             for key, value in point.items():
                 apply_override(raw, f"{key}={json.dumps(value)}")
-            point_id = hashlib.sha256(json.dumps(point, sort_keys=True).encode()).hexdigest()[:8]
+            # The point's id hashes the whole resolved scenario (not only the swept values), so
+            # two sweeps with the same name and grid but different `set:` never share a run.
+            content = {k: v for k, v in raw.items() if k != "name"}
+            point_id = hashlib.sha256(json.dumps(content, sort_keys=True, default=str).encode()).hexdigest()[
+                :8
+            ]
             base_name = doc.get("name", raw.get("name", "sweep"))
             raw["name"] = f"{base_name}.{point_id}" if point else base_name
             check_strategy_names(raw, f"{path} at {point}")
@@ -240,20 +258,22 @@ def plan_sweep(path: str | Path) -> list[PlannedRun]:
 
 
 def run_status(out_dir: str | Path, run: PlannedRun) -> str:
-    """``complete`` if the folder holds this exact run, finished; else ``missing``/``partial``."""
+    """``complete`` if the folder holds this exact run (its run id), finished, with exactly
+    the files its manifest lists; else ``missing`` or ``partial``."""
     import json
 
-    from relaysim.recorder import partition
+    from relaysim.recorder import partition, run_status_at
     from relaysim.scenario import Scenario as _Scenario
 
     name = _Scenario.model_validate_json(run.scenario_json).name
-    manifest = Path(out_dir) / "runs" / partition(name, run.strategy, run.seed) / "manifest.json"
-    if not manifest.exists():
+    part = partition(name, run.strategy, run.seed)
+    status = run_status_at(Path(out_dir), part)
+    if status == "missing":
         return "missing"
-    doc = json.loads(manifest.read_text())
-    if doc.get("status") == "complete" and doc.get("run_id") == run.run_id:
-        return "complete"
-    return "partial"
+    if status != "complete":
+        return "partial"
+    doc = json.loads((Path(out_dir) / "runs" / part / "manifest.json").read_text())
+    return "complete" if doc.get("run_id") == run.run_id else "partial"
 
 
 def _sweep_one(args) -> tuple[str, str | None]:

@@ -3,7 +3,15 @@
 Rows are buffered in preallocated column arrays and written as whole Parquet part files of
 ``chunk_rows`` rows. Each file is written under a hidden temporary name, fsynced and atomically
 renamed, so a killed run leaves only complete files that every reader can open. A JSON manifest
-marks the run ``running``, ``complete`` or ``failed``. Layout (Hive partitions)::
+marks the run ``running``, ``complete`` or ``failed``.
+
+A run is written *aside*, under ``OUT/.relaysim/staging/``, while it holds the partition's lock
+(``OUT/.relaysim/locks/``; a second writer of the same partition is refused with one line). It
+is swapped into place only when it ends: the old manifest moves out first and the new one in
+last, so a ``complete`` manifest always describes exactly the files beside it, and until a new
+run completes the old one stays where it was. A failed run replaces nothing complete: it is
+swapped in only where no complete run was (so what it recorded is readable where a reader
+looks), else kept under ``OUT/.relaysim/failed/``. Layout (Hive partitions)::
 
     OUT/trace/scenario=S/strategy=X/seed=N/part-00000.parquet   one row per recorded period
     OUT/links/scenario=S/strategy=X/seed=N/part-00000.parquet   one row per recorded period+link
@@ -18,23 +26,28 @@ strategy name / distribution / version, seed, scenario hash and the resolved sce
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import json
 import os
 import re
 import shutil
 import time
+import uuid
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
+from filelock import FileLock, Timeout
 
 from relaysim.columns import LINK_COLUMNS, TRACE_BASE
 from relaysim.errors import ResultsError
 
 SCHEMA_VERSION = 1
 TABLES = ("trace", "links", "summary", "link_summary")
+#: The hidden folder of a results folder: locks, runs being written, failed attempts kept aside.
+HIDDEN = ".relaysim"
 
 
 def partition_value(strategy: str) -> str:
@@ -49,13 +62,19 @@ def partition(scenario: str, strategy: str, seed: int) -> str:
 
 
 def write_atomic(path: Path, write) -> None:
-    """Write ``path`` through ``write(fileobj)`` to a hidden temp name, fsync, then rename."""
-    tmp = path.with_name(f".{path.name}.tmp")
-    with open(tmp, "wb") as f:
-        write(f)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
+    """Write ``path`` through ``write(fileobj)`` to a hidden temp name, fsync, then rename.
+    On any failure (a full disk) the temporary file is removed and the error re-raised."""
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.{uuid.uuid4().hex[:8]}.tmp")
+    try:
+        with open(tmp, "wb") as f:
+            write(f)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+        raise
     fd = os.open(path.parent, os.O_RDONLY)
     try:
         os.fsync(fd)
@@ -134,29 +153,54 @@ class Recorder:
         self.links: _Columns | None = None
         self.info_keys: tuple[str, ...] = ()
         self.started = time.time()
+        self.stage: Path | None = None
+        self._lock: FileLock | None = None
 
     # Lifecycle ------------------------------------------------------------------------------
 
     def open(self) -> None:
-        """Create the run's folders (replacing an earlier run of the same partition)."""
-        try:
+        """Take the partition's lock and create the run's folders aside (see the module
+        docstring); the partition itself is not touched until the run ends."""
+        with self._io("cannot write results to"):
             self.out.mkdir(parents=True, exist_ok=True)
             probe = self.out / f".relaysim-write-test-{os.getpid()}"
             probe.write_bytes(b"")
             probe.unlink()
+            key = hashlib.sha256(self.part.encode()).hexdigest()[:16]
+            locks = self.out / HIDDEN / "locks"
+            locks.mkdir(parents=True, exist_ok=True)
+            self._lock = FileLock(locks / f"{key}.lock")
+            try:
+                self._lock.acquire(timeout=0)
+            except Timeout:
+                raise ResultsError(
+                    f"{self.out / 'runs' / self.part} is being written by another relaysim run; "
+                    "wait for it to finish, or write to another --out"
+                ) from None
+            staging = self.out / HIDDEN / "staging"
+            staging.mkdir(exist_ok=True)
+            for stale in staging.glob(f"{key}-*"):  # left by a killed run of this partition
+                shutil.rmtree(stale, ignore_errors=True)
+            self.stage = staging / f"{key}-{uuid.uuid4().hex[:12]}"
             for table in (*TABLES, "runs"):
-                folder = self.out / table / self.part
-                if folder.exists():
-                    shutil.rmtree(folder)
-                folder.mkdir(parents=True)
+                (self.stage / table).mkdir(parents=True)
+            write_atomic(
+                self.stage / "runs" / "scenario.json",
+                lambda f: f.write(json.dumps(self.resolved_scenario, indent=2).encode()),
+            )
+            self._manifest("running")
+
+    @contextlib.contextmanager
+    def _io(self, what: str):
+        """Turn an OSError (a full disk, a removed folder) into one-line ResultsError."""
+        try:
+            yield
         except OSError as exc:
-            raise ResultsError(f"cannot write results to {self.out}: {exc.strerror or exc}") from None
-        run_dir = self.out / "runs" / self.part
-        write_atomic(
-            run_dir / "scenario.json",
-            lambda f: f.write(json.dumps(self.resolved_scenario, indent=2).encode()),
-        )
-        self._manifest("running")
+            raise ResultsError(f"{what} {self.out}: {exc.strerror or exc}") from None
+
+    def _folder(self, table: str) -> Path:
+        assert self.stage is not None, "open() first"
+        return self.stage / table
 
     def start_columns(self, info_keys: tuple[str, ...]) -> None:
         """Fix the trace schema. Called with the strategy's info keys at its first decision; if
@@ -168,12 +212,12 @@ class Recorder:
         trace: dict[str, Any] = {name: np.float64 for name in TRACE_BASE}
         trace["tick"] = np.int64
         trace.update({f"info_{k}": np.float64 for k in info_keys})
-        self.trace = _Columns(self.out / "trace" / self.part, trace, self.chunk_rows, self.metadata)
+        self.trace = _Columns(self._folder("trace"), trace, self.chunk_rows, self.metadata)
         if self.links_enabled:
             links: dict[str, Any] = {"tick": np.int64, "time_s": np.float64, "link": np.int16}
             links.update({name: np.float64 for name in LINK_COLUMNS})
             cap = self.chunk_rows * len(self.node_ids)
-            self.links = _Columns(self.out / "links" / self.part, links, cap, self.metadata)
+            self.links = _Columns(self._folder("links"), links, cap, self.metadata)
 
     def _add_info_columns(self, info_keys: tuple[str, ...]) -> None:
         assert self.trace is not None
@@ -191,6 +235,10 @@ class Recorder:
     def append(self, trace_rows: np.ndarray, link_rows: np.ndarray, info_keys: tuple[str, ...]) -> None:
         """Append recorded periods: ``trace_rows`` (m x (TRACE_BASE + info_keys)) and
         ``link_rows`` (m x links x LINK_COLUMNS), as written by ``record_row``."""
+        with self._io("cannot write results to"):
+            self._append(trace_rows, link_rows, info_keys)
+
+    def _append(self, trace_rows: np.ndarray, link_rows: np.ndarray, info_keys: tuple[str, ...]) -> None:
         if self.trace is None:
             self.start_columns(info_keys)
         assert self.trace is not None
@@ -216,29 +264,78 @@ class Recorder:
                 cols.flush()
 
     def close(self, summary: dict[str, Any], link_summary: dict[str, np.ndarray]) -> None:
-        """Flush the last chunks, write the summary tables and mark the run complete."""
-        self._flush()
-        self._write_table("summary", {k: [v] for k, v in summary.items()})
-        self._write_table(
-            "link_summary",
-            {
-                "link": np.arange(len(self.node_ids), dtype=np.int16),
-                "node": list(self.node_ids),
-                **link_summary,
-            },
-        )
-        self._manifest("complete", summary=summary)
+        """Flush the last chunks, write the summary tables, mark the run complete and swap it
+        into place."""
+        try:
+            with self._io("cannot write results to"):
+                self._flush()
+                self._write_table("summary", {k: [v] for k, v in summary.items()})
+                self._write_table(
+                    "link_summary",
+                    {
+                        "link": np.arange(len(self.node_ids), dtype=np.int16),
+                        "node": list(self.node_ids),
+                        **link_summary,
+                    },
+                )
+                self._manifest("complete", summary=summary, files=self._files())
+                self._swap_in()
+        except BaseException as exc:
+            self.fail(exc)
+            raise
+        self._release()
 
     def fail(self, error: BaseException) -> None:
-        """Keep what was recorded so far readable and mark the run failed."""
+        """Keep what was recorded so far readable, mark the run failed, and put it in place
+        unless a complete run is there (then keep it under ``.relaysim/failed/``)."""
+        if self.stage is None or not self.stage.exists():
+            self._release()
+            return
         with contextlib.suppress(Exception):
             self._flush()
         with contextlib.suppress(Exception):
-            self._manifest("failed", error=str(error))
+            self._manifest("failed", error=str(error), files=self._files())
+        with contextlib.suppress(Exception):
+            if run_status_at(self.out, self.part) == "complete":
+                kept = self.out / HIDDEN / "failed" / self.part
+                kept.parent.mkdir(parents=True, exist_ok=True)
+                shutil.rmtree(kept, ignore_errors=True)
+                os.replace(self._folder("runs").parent, kept)
+            else:
+                self._swap_in()
+        self._release()
+
+    def _files(self) -> dict[str, list[str]]:
+        """The part files of each table of this run, as the manifest lists them."""
+        return {t: sorted(p.name for p in self._folder(t).glob("part-*.parquet")) for t in TABLES}
+
+    def _swap_in(self) -> None:
+        """Move the run from its staging folder into the partition (see the module docstring)."""
+        stage = self._folder("runs").parent
+        old = stage / "replaced"
+        old.mkdir(exist_ok=True)
+        runs = self.out / "runs" / self.part
+        if runs.exists():
+            os.replace(runs, old / "runs")  # first: no manifest claims what is being replaced
+        for table in TABLES:
+            target = self.out / table / self.part
+            if target.exists():
+                os.replace(target, old / table)
+            target.parent.mkdir(parents=True, exist_ok=True)
+            os.replace(stage / table, target)
+        runs.parent.mkdir(parents=True, exist_ok=True)
+        os.replace(stage / "runs", runs)  # last: the new manifest with its files in place
+        shutil.rmtree(stage, ignore_errors=True)
+
+    def _release(self) -> None:
+        if self._lock is not None:
+            with contextlib.suppress(Exception):
+                self._lock.release()
+            self._lock = None
 
     def _write_table(self, name: str, columns: dict) -> None:
         table = pa.table(columns).replace_schema_metadata(self.metadata)
-        path = self.out / name / self.part / "part-00000.parquet"
+        path = self._folder(name) / "part-00000.parquet"
         write_atomic(path, lambda f: pq.write_table(table, f))
 
     def _manifest(self, status: str, **extra: Any) -> None:
@@ -256,5 +353,28 @@ class Recorder:
             **self.provenance,
             **extra,
         }
-        path = self.out / "runs" / self.part / "manifest.json"
+        path = self._folder("runs") / "manifest.json"
         write_atomic(path, lambda f: f.write(json.dumps(doc, indent=2, default=str).encode()))
+
+
+def run_status_at(out: Path, part: str) -> str:
+    """``complete`` if ``out`` holds a complete manifest for partition ``part`` whose listed
+    files are exactly the part files beside it; else ``running``, ``failed``, ``partial``
+    (files and manifest disagree) or ``missing``."""
+    try:
+        doc = json.loads((out / "runs" / part / "manifest.json").read_text())
+    except (OSError, ValueError):
+        return "missing"
+    if not isinstance(doc, dict):
+        return "missing"
+    status = doc.get("status")
+    if status != "complete":
+        return str(status) if status in ("running", "failed") else "missing"
+    files = doc.get("files")
+    if not isinstance(files, dict):
+        return "partial"
+    for table in TABLES:
+        present = sorted(p.name for p in (out / table / part).glob("part-*.parquet"))
+        if present != sorted(files.get(table) or []):
+            return "partial"
+    return "complete"

@@ -81,3 +81,22 @@ def run_cli(*args: str, cwd: Path | None = None, env: dict | None = None) -> sub
     return subprocess.run(
         [*relaysim_command(), *args], capture_output=True, text=True, cwd=cwd, env=env, timeout=600
     )
+
+
+def register_plugins(folder: Path, module: str, source: str, names: dict[str, str], monkeypatch) -> None:
+    """Install ``module`` (``source``) in ``folder`` as a distribution whose entry points
+    register ``names`` (strategy name -> attribute), for this process and its children: what
+    `pip install` of a plugin does, without pip."""
+    from relaysim import registry
+
+    (folder / f"{module}.py").write_text(source)
+    dist = folder / f"{module}-0.1.dist-info"
+    dist.mkdir()
+    (dist / "METADATA").write_text(f"Metadata-Version: 2.1\nName: {module}\nVersion: 0.1\n")
+    lines = "\n".join(f"{name} = {module}:{attr}" for name, attr in names.items())
+    (dist / "entry_points.txt").write_text(f"[relaysim.strategies]\n{lines}\n")
+    monkeypatch.syspath_prepend(str(folder))
+    monkeypatch.setenv(
+        "PYTHONPATH", os.pathsep.join(filter(None, [str(folder), os.environ.get("PYTHONPATH")]))
+    )
+    registry.refresh()  # the caller refreshes again after undoing monkeypatch

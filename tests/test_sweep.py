@@ -14,7 +14,7 @@ from click.testing import CliRunner
 from relaysim.cli import cli
 from relaysim.experiment import plan_sweep, run_status
 
-from .conftest import ROOT, TINY, relaysim_command
+from .conftest import ROOT, TINY, register_plugins, relaysim_command
 
 BOOM = """
 from relaysim.strategy import Decision
@@ -88,14 +88,22 @@ def test_same_bytes_with_one_or_two_jobs(sweep_file, tmp_path):
         assert (tmp_path / "j1" / f).read_bytes() == (tmp_path / "j2" / f).read_bytes()
 
 
-def test_failures_are_recorded_and_the_sweep_goes_on(tmp_path, monkeypatch):
-    (tmp_path / "boom_plugin.py").write_text(BOOM)
-    monkeypatch.syspath_prepend(str(tmp_path))
-    monkeypatch.setenv("PYTHONPATH", str(tmp_path))
+@pytest.fixture
+def boom(tmp_path, monkeypatch):
+    """The BOOM plugins, installed (sweep files name strategies by registered name only)."""
+    from relaysim import registry
+
+    register_plugins(tmp_path, "boom_plugin", BOOM, {"boom": "Boom", "slow": "Slow"}, monkeypatch)
+    yield
+    monkeypatch.undo()
+    registry.refresh()
+
+
+def test_failures_are_recorded_and_the_sweep_goes_on(tmp_path, boom):
     (tmp_path / "base.yaml").write_text(yaml.safe_dump(TINY))
     doc = {
         "base": "base.yaml",
-        "strategies": ["boom_plugin:Boom", "fixed"],
+        "strategies": ["boom", "fixed"],
         "replications": 2,
         "set": ["duration.control_periods=500"],
     }
@@ -108,12 +116,11 @@ def test_failures_are_recorded_and_the_sweep_goes_on(tmp_path, monkeypatch):
 
 
 @pytest.mark.slow
-def test_resume_after_killing_the_sweep_mid_run(tmp_path):
-    (tmp_path / "boom_plugin.py").write_text(BOOM)
+def test_resume_after_killing_the_sweep_mid_run(tmp_path, boom):
     (tmp_path / "base.yaml").write_text(yaml.safe_dump(TINY))
     doc = {
         "base": "base.yaml",
-        "strategies": ["boom_plugin:Slow"],
+        "strategies": ["slow"],
         "replications": 6,
         "set": ["duration.control_periods=60000"],
     }  # event mode, about a second a run
@@ -136,7 +143,9 @@ def test_resume_after_killing_the_sweep_mid_run(tmp_path):
     os.killpg(proc.pid, signal.SIGKILL)
     proc.wait()
     states = [run_status(tmp_path / "o", r) for r in runs]
-    assert states.count("complete") >= 2 and "partial" in states, states
+    # The killed run was being written aside: its partition holds nothing of it.
+    assert states.count("complete") >= 2 and "missing" in states and "partial" not in states, states
+    assert any((tmp_path / "o" / ".relaysim" / "staging").iterdir())
     done = subprocess.run([*cmd, "-j", "1"], env=env, cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr
     assert f"skipped {states.count('complete')}" in done.stdout
