@@ -35,7 +35,7 @@ def __getattr__(name: str):
 
         return KernelStrategy
     if name == "load_scenario":
-        from relaysim.scenario import load_scenario
+        from relaysim.loading import load_scenario
 
         return load_scenario
     raise AttributeError(f"module 'relaysim' has no attribute {name!r}")

@@ -25,7 +25,7 @@ from relaysim import registry
 from relaysim.compiled import bind
 from relaysim.engine.period import run_stretch
 from relaysim.engine.run import build_world, make_context, simulate
-from relaysim.scenario import find_scenario, load_scenario
+from relaysim.loading import find_scenario, load_scenario
 
 
 @dataclass(frozen=True, slots=True)
@@ -84,7 +84,7 @@ _CHILD = """
 import resource, sys, time
 started = time.perf_counter()
 from relaysim.engine.run import simulate
-from relaysim.scenario import find_scenario, load_scenario
+from relaysim.loading import find_scenario, load_scenario
 if sys.argv[6] == "warm":  # load every kernel first, as the in-process timings do
     w = load_scenario(find_scenario(sys.argv[1]), ["duration.control_periods=2000"])
     simulate(w, strategy=sys.argv[2], mode=sys.argv[5], out_dir=sys.argv[4])
@@ -135,7 +135,7 @@ def start_times(scenario: str, strategy: str) -> tuple[float, float]:
 
 def complexity_scenario(n: int, seed: int = 0):
     """A generated scenario with ``n`` mission UAVs on circles 320-420 km from the GS."""
-    from relaysim.scenario import scenario_from_dict
+    from relaysim.loading import scenario_from_dict
 
     rng = np.random.default_rng(seed)
     uavs = []

@@ -24,6 +24,9 @@ from relaysim.errors import RelaysimError
 out = Console()
 err = Console(stderr=True)
 
+MAX_JOBS = 256  # parallel runs; beyond this a machine only thrashes
+MAX_REPLICATIONS = 10_000
+
 
 class _Cli(click.Group):
     def invoke(self, ctx: click.Context):
@@ -32,6 +35,9 @@ class _Cli(click.Group):
         except RelaysimError as exc:
             click.echo(f"error: {exc}", err=True)
             ctx.exit(1)
+        except KeyboardInterrupt:
+            click.echo("interrupted", err=True)
+            ctx.exit(130)  # the shell's convention for SIGINT
 
 
 @click.group(cls=_Cli, context_settings={"help_option_names": ["-h", "--help"]})
@@ -104,7 +110,7 @@ def run(scenario, strategy, seed, overrides, out_dir, mode, quiet):
     paper-s2-weighted, paper-s3); without it the bundled default runs.
     """
     from relaysim.engine import simulate
-    from relaysim.scenario import find_scenario, load_scenario
+    from relaysim.loading import find_scenario, load_scenario
 
     path = find_scenario(scenario)
     s = load_scenario(path, overrides, imports=(strategy,) if strategy else ())
@@ -164,7 +170,7 @@ def _print_summary(r, path) -> None:
     "-r",
     default=10,
     show_default=True,
-    type=click.IntRange(min=1),
+    type=click.IntRange(min=1, max=MAX_REPLICATIONS),
     help="Seeds per strategy (the same seeds for every strategy).",
 )
 @click.option(
@@ -177,7 +183,7 @@ def _print_summary(r, path) -> None:
 @click.option(
     "--jobs",
     "-j",
-    type=click.IntRange(min=1),
+    type=click.IntRange(min=1, max=MAX_JOBS),
     default=None,
     help="Parallel runs in local processes (default: all cores).",
 )
@@ -197,7 +203,7 @@ def compare(scenario, names, replications, first_seed, jobs, scheduler, executor
     scheduler = _scheduler(executor, scheduler)
     from relaysim import registry
     from relaysim.experiment import check_strategies, compare_table, run_comparison
-    from relaysim.scenario import find_scenario, load_scenario
+    from relaysim.loading import find_scenario, load_scenario
 
     strategies = [n.strip() for n in names.split(",") if n.strip()]
     s = load_scenario(find_scenario(scenario), overrides, imports=strategies)
@@ -260,7 +266,7 @@ def compare(scenario, names, replications, first_seed, jobs, scheduler, executor
 @click.option(
     "--jobs",
     "-j",
-    type=click.IntRange(min=1),
+    type=click.IntRange(min=1, max=MAX_JOBS),
     default=None,
     help="Parallel runs in local processes (default: all cores).",
 )
@@ -289,33 +295,18 @@ def sweep(sweep_file, jobs, scheduler, executor, out_dir, fail_fast, dry_run, pr
     import os
 
     scheduler = _scheduler(executor, scheduler)
-    import pandas as pd
-
     from relaysim import registry
-    from relaysim.experiment import plan_sweep, run_status, run_sweep
+    from relaysim.experiment import plan_sweep, run_status, run_sweep, sweep_table, write_sweep_table
 
     runs = plan_sweep(sweep_file)
     for name in sorted({r.strategy for r in runs}):
         registry.load(name)
-    points = pd.DataFrame(
-        [
-            {
-                "run_id": r.run_id,
-                "strategy": r.strategy,
-                "seed": r.seed,
-                **{f"param.{k}": v for k, v in r.point.items()},
-            }
-            for r in runs
-        ]
-    )
     status = [run_status(out_dir, r) for r in runs]
     out.print(f"sweep {sweep_file}: {len(runs)} runs ({status.count('complete')} already complete)")
     if dry_run:
-        out.print(points.assign(status=status).to_string(index=False))
+        out.print(sweep_table(runs).assign(status=status).to_string(index=False))
         return
-    folder = Path(out_dir) / "sweeps"
-    folder.mkdir(parents=True, exist_ok=True)
-    points.to_parquet(folder / f"{Path(sweep_file).stem}.parquet", index=False)
+    write_sweep_table(runs, out_dir, Path(sweep_file).stem)
     jobs = jobs or os.cpu_count() or 1
     todo = len(runs) - status.count("complete")
     from relaysim.progress import Campaign
@@ -338,10 +329,12 @@ def sweep(sweep_file, jobs, scheduler, executor, out_dir, fail_fast, dry_run, pr
 @click.option("--json", "as_json", is_flag=True, help="Print the resolved scenario as JSON.")
 def validate(file, overrides, as_json):
     """Check a scenario file and print its resolved values (defaults filled in)."""
-    from relaysim.scenario import find_scenario, load_scenario
+    from relaysim.engine.run import check_strategy_params
+    from relaysim.loading import find_scenario, load_scenario
 
     path = find_scenario(file)
     s = load_scenario(path, overrides)
+    check_strategy_params(s)
     resolved = s.resolved()
     if as_json:
         click.echo(json.dumps(resolved, indent=2))
@@ -355,12 +348,15 @@ def strategies():
     """List every installed strategy: built-in and third-party alike."""
     from relaysim import registry
 
-    t = Table(title="strategies (entry-point group relaysim.strategies)")
-    for col in ("name", "description", "package", "version", "entry point"):
-        t.add_column(col, overflow="fold")
+    t = Table(title="strategies (entry-point group relaysim.strategies)", show_lines=True)
+    t.add_column("name", no_wrap=True)
+    t.add_column("what it is, and where it comes from", overflow="fold")
     for name in registry.available():
         where = registry.info(name)
-        t.add_row(name, registry.describe(name), where.distribution, where.version, where.target)
+        t.add_row(
+            name,
+            f"{registry.describe(name)}\n[dim]{where.distribution} {where.version} · {where.target}[/dim]",
+        )
     out.print(t)
 
 
@@ -475,7 +471,7 @@ def bench(
         )
     Console(width=max(out.width, 100)).print(t)  # the seven columns need more than 80
     if full:
-        from relaysim.scenario import find_scenario, load_scenario
+        from relaysim.loading import find_scenario, load_scenario
 
         n = load_scenario(find_scenario(scenario)).duration.control_periods
         wall = child_run(scenario, "capf", n, "fused", warm_up=True)[2]

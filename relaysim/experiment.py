@@ -10,10 +10,13 @@ strictly higher than the first strategy's at the same tick and seed.
 
 from __future__ import annotations
 
+import difflib
 import math
+import re
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -171,27 +174,173 @@ class PlannedRun:
     scenario_json: str
 
 
-def load_sweep(path: str | Path) -> tuple[dict, Path]:
-    """The raw sweep document and its folder (``base`` is relative to it)."""
-    import difflib
+#: The most replications a sweep file may ask for, and the most runs it may plan in all (grid
+#: points x zipped rows x strategies x replications). Both are checked before anything is
+#: expanded, so a typo such as ``replications: 100000000`` fails at once instead of hanging.
+MAX_REPLICATIONS = 10_000
+MAX_SWEEP_RUNS = 100_000
+#: Seeds are stored as 64-bit integers in every results table.
+MAX_SEED = 2**63 - 1
 
+_SWEEP_KEYS = ("base", "grid", "name", "replications", "seed", "set", "strategies", "zip")
+_NAME = re.compile(r"^[A-Za-z0-9_.-]+$")  # what Scenario.name accepts
+
+
+def load_sweep(path: str | Path) -> tuple[dict, Path]:
+    """The checked sweep document and its folder (``base`` is relative to it).
+
+    Every key is checked for its type and range, so a malformed file fails here with one line
+    naming the file and the key. The document comes back normalised: ``strategies`` a list,
+    ``grid`` and ``zip`` mappings, ``set`` a list, ``replications`` an int, ``seed`` an int or
+    None (the base scenario's), ``name`` a string or None.
+    """
     from relaysim.errors import ScenarioError
     from relaysim.scenario import read_yaml
 
     path = Path(path)
     if not path.exists():
         raise ScenarioError(f"{path}: no such sweep file")
+    if not path.is_file():  # /dev/zero, a FIFO or a folder: never read it
+        raise ScenarioError(f"{path}: not a regular file; a sweep file is a YAML file")
     doc = read_yaml(path)
-    allowed = {"base", "strategies", "replications", "seed", "set", "grid", "zip", "name"}
-    unknown = sorted(set(doc) - allowed)
+    unknown = sorted((k for k in doc if k not in _SWEEP_KEYS), key=str)  # YAML keys need not be strings
     if unknown:
-        near = difflib.get_close_matches(unknown[0], allowed, n=1)
-        hint = f"did you mean '{near[0]}'?" if near else f"valid keys: {', '.join(sorted(allowed))}"
+        near = difflib.get_close_matches(str(unknown[0]), _SWEEP_KEYS, n=1)
+        hint = f"did you mean '{near[0]}'?" if near else f"valid keys: {', '.join(_SWEEP_KEYS)}"
         raise ScenarioError(f"{path}: unknown sweep key '{unknown[0]}'; {hint}")
     for key in ("base", "strategies"):
         if key not in doc:
             raise ScenarioError(f"{path}: a sweep needs '{key}'")
-    return doc, path.parent
+    base = doc["base"]
+    if not isinstance(base, str) or not base.strip():
+        raise ScenarioError(
+            f"{path}: base: expected the path of a scenario file (relative to the sweep file), got {base!r}"
+        )
+    name = doc.get("name")
+    if "name" in doc and (not isinstance(name, str) or not _NAME.match(name)):
+        raise ScenarioError(
+            f"{path}: name: expected a scenario name (letters, digits, '.', '_', '-'), got {name!r}"
+        )
+    checked = {
+        "base": base,
+        "name": name,
+        "strategies": _sweep_strategies(doc["strategies"], path),
+        "replications": _whole_number(doc, "replications", path, 1, MAX_REPLICATIONS, default=1),
+        "seed": _whole_number(doc, "seed", path, 0, MAX_SEED, default=None),
+        "set": _sweep_set(doc.get("set"), path),
+        "grid": _sweep_axis(doc, "grid", path),
+        "zip": _sweep_axis(doc, "zip", path),
+    }
+    both = sorted(set(checked["grid"]) & set(checked["zip"]))
+    if both:
+        raise ScenarioError(f"{path}: '{both[0]}' is under both 'grid' and 'zip'; sweep it on one of them")
+    lengths = {len(v) for v in checked["zip"].values()}
+    if len(lengths) > 1:
+        raise ScenarioError(f"{path}: every list under 'zip' needs the same length, got {sorted(lengths)}")
+    return checked, path.parent
+
+
+def _sweep_strategies(value: Any, path: Path) -> list[str]:
+    """The strategy names: a list of registered names, or one comma-separated string."""
+    from relaysim.errors import ScenarioError
+    from relaysim.scenario import check_strategy_names
+
+    names = [s.strip() for s in value.split(",")] if isinstance(value, str) else value
+    if not isinstance(names, list) or not names or not all(isinstance(n, str) and n.strip() for n in names):
+        raise ScenarioError(
+            f"{path}: strategies: expected a list of registered strategy names (or one comma-separated "
+            f"string), got {value!r}"
+        )
+    names = [n.strip() for n in names]
+    twice = sorted({n for n in names if names.count(n) > 1})
+    if twice:
+        # Both entries would plan the same run ids and write the same partitions.
+        raise ScenarioError(
+            f"{path}: strategies: '{twice[0]}' is listed twice; each runs once per point and seed"
+        )
+    for name in names:
+        check_strategy_names({"strategy": name}, f"{path}: strategies")
+    return names
+
+
+def _whole_number(doc: dict, key: str, path: Path, low: int, high: int, default: int | None) -> int | None:
+    """``doc[key]`` as an int in [low, high] (``default`` when absent). Strings, floats (2.7
+    would silently become 2) and booleans (a YAML ``yes`` is True, an int in Python) are refused."""
+    from relaysim.errors import ScenarioError
+
+    if key not in doc:
+        return default
+    value = doc[key]
+    if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
+        what = f"a whole number from {low:,} to {high:,}" if high < MAX_SEED else f"a whole number >= {low}"
+        raise ScenarioError(f"{path}: {key}: expected {what}, got {value!r}")
+    return value
+
+
+def _sweep_set(value: Any, path: Path) -> list[str]:
+    """The fixed overrides: a list of ``KEY.PATH=VALUE`` strings."""
+    from relaysim.errors import ScenarioError
+
+    if value is None:
+        return []
+    if not isinstance(value, list):
+        raise ScenarioError(
+            f"{path}: 'set' must be a list of KEY.PATH=VALUE strings, got {type(value).__name__} {value!r}"
+        )
+    for item in value:
+        if not isinstance(item, str) or not item.partition("=")[0].strip() or "=" not in item:
+            raise ScenarioError(f"{path}: set: item {item!r} is not a KEY.PATH=VALUE string")
+    return value
+
+
+def _sweep_axis(doc: dict, axis: str, path: Path) -> dict[str, list]:
+    """``grid`` or ``zip``: a mapping of key path -> non-empty list of plain values."""
+    import json
+
+    from relaysim.errors import ScenarioError
+
+    value = doc.get(axis)
+    if value is None:
+        return {}
+    if not isinstance(value, dict):
+        raise ScenarioError(
+            f"{path}: '{axis}' must be a mapping of KEY.PATH -> list of values "
+            f"(e.g. relay.speed_mps: [20, 30]), got {type(value).__name__} {value!r}"
+        )
+    for key, values in value.items():
+        # A key is applied as the override "KEY=VALUE": it cannot hold '=' or an empty part.
+        if not isinstance(key, str) or "=" in key or not all(p.strip() == p and p for p in key.split(".")):
+            raise ScenarioError(
+                f"{path}: {axis}: {key!r} is not a KEY.PATH (dotted keys, e.g. relay.speed_mps)"
+            )
+        if not isinstance(values, list):
+            raise ScenarioError(
+                f"{path}: {axis}: {key}: expected a list of values, got {type(values).__name__} {values!r}"
+            )
+        if not values:
+            raise ScenarioError(
+                f"{path}: {axis}: {key}: the list is empty; give at least one value or drop the key"
+            )
+        for item in values:
+            try:
+                json.dumps(item, allow_nan=True)  # applied as JSON; a YAML date or a set is not
+            except (TypeError, ValueError):
+                raise ScenarioError(
+                    f"{path}: {axis}: {key}: '{item}' is not a number, string, boolean, null, list or "
+                    "mapping (quote it to pass it as a string)"
+                ) from None
+    return value
+
+
+def _override(raw: dict, item: str, source: str) -> None:
+    """``apply_override`` with its error naming the sweep file and key instead of ``--set``."""
+    from relaysim.errors import ScenarioError
+    from relaysim.scenario import apply_override
+
+    try:
+        apply_override(raw, item)
+    except ScenarioError as exc:
+        raise ScenarioError(f"{source}: {str(exc).removeprefix('--set ')}") from None
 
 
 def plan_sweep(path: str | Path) -> list[PlannedRun]:
@@ -202,50 +351,56 @@ def plan_sweep(path: str | Path) -> list[PlannedRun]:
     import json
 
     from relaysim.errors import ScenarioError
-    from relaysim.scenario import (
-        apply_override,
-        check_strategy_names,
-        read_yaml,
-        resolve_extends,
-        scenario_from_dict,
-    )
+    from relaysim.scenario import check_strategy_names, read_yaml, resolve_extends, scenario_from_dict
 
     doc, folder = load_sweep(path)
+    grid, zipped, strategies = doc["grid"], doc["zip"], doc["strategies"]
+    replications = doc["replications"]
+    zip_length = len(next(iter(zipped.values()))) if zipped else 1
+    points = math.prod(len(v) for v in grid.values()) * zip_length
+    total = points * len(strategies) * replications
+    if total > MAX_SWEEP_RUNS:  # counted before anything is expanded
+        raise ScenarioError(
+            f"{path}: the sweep plans {total:,} runs ({points:,} points x {len(strategies)} strategies x "
+            f"{replications:,} replications); at most {MAX_SWEEP_RUNS:,} per sweep file: split it or "
+            "shrink the grid"
+        )
     base_path = folder / doc["base"]
-    grid = doc.get("grid") or {}
-    zipped = doc.get("zip") or {}
-    lengths = {len(v) for v in zipped.values()}
-    if len(lengths) > 1:
-        raise ScenarioError(f"{path}: every list under 'zip' needs the same length, got {sorted(lengths)}")
+    if not base_path.exists():
+        raise ScenarioError(f"{path}: base: no such scenario file {base_path}")
+    if not base_path.is_file():  # /dev/zero, a FIFO or a folder: never read it
+        raise ScenarioError(f"{path}: base: {base_path} is not a regular file; name a scenario YAML file")
+    try:
+        base = resolve_extends(read_yaml(base_path), base_path)
+    except ScenarioError as exc:
+        raise ScenarioError(f"{path}: base: {exc}") from None
     zip_rows = [dict(zip(zipped, row, strict=True)) for row in zip(*zipped.values(), strict=True)] or [{}]
     grid_rows = [dict(zip(grid, combo, strict=True)) for combo in itertools.product(*grid.values())] or [{}]
-    strategies = doc["strategies"]
-    if isinstance(strategies, str):
-        strategies = [s.strip() for s in strategies.split(",")]
-    for strategy in strategies:
-        check_strategy_names({"strategy": strategy}, f"{path}: strategies")
-    replications = int(doc.get("replications", 1))
     runs = []
-    base = resolve_extends(read_yaml(base_path), base_path)
     for g in grid_rows:
         for z in zip_rows:
             point = {**g, **z}
             raw = copy.deepcopy(base)
-            for item in doc.get("set", []):
-                apply_override(raw, item)
+            for item in doc["set"]:
+                _override(raw, item, f"{path}: set")
             for key, value in point.items():
-                apply_override(raw, f"{key}={json.dumps(value)}")
+                _override(raw, f"{key}={json.dumps(value)}", f"{path}: {'grid' if key in g else 'zip'}")
             # The point's id hashes the whole resolved scenario (not only the swept values), so
             # two sweeps with the same name and grid but different `set:` never share a run.
             content = {k: v for k, v in raw.items() if k != "name"}
             point_id = hashlib.sha256(json.dumps(content, sort_keys=True, default=str).encode()).hexdigest()[
                 :8
             ]
-            base_name = doc.get("name", raw.get("name", "sweep"))
+            base_name = doc["name"] if doc["name"] is not None else raw.get("name", "sweep")
             raw["name"] = f"{base_name}.{point_id}" if point else base_name
             check_strategy_names(raw, f"{path} at {point}")
             s = scenario_from_dict(raw, source=f"{path} at {point}")
-            seed0 = int(doc.get("seed", s.seed))
+            seed0 = doc["seed"] if doc["seed"] is not None else s.seed
+            if seed0 + replications - 1 > MAX_SEED:
+                raise ScenarioError(
+                    f"{path}: seed: seeds {seed0} .. {seed0 + replications - 1} do not fit a results table "
+                    "(the largest seed is 2**63 - 1)"
+                )
             for strategy in strategies:
                 for seed in range(seed0, seed0 + replications):
                     key = json.dumps([s.to_json(), strategy, s.params_for(strategy), seed], sort_keys=True)
@@ -255,6 +410,56 @@ def plan_sweep(path: str | Path) -> list[PlannedRun]:
                         )
                     )
     return runs
+
+
+def sweep_table(runs: list[PlannedRun]) -> pd.DataFrame:
+    """The sweep table: one row per planned run (``run_id``, ``strategy``, ``seed``) and a
+    ``param.<key>`` column per swept key, to join with the result tables on ``run_id``.
+
+    A column whose values are all of one kind (numbers, strings or booleans; nulls allowed)
+    keeps that type. Any other column (values of mixed kinds, such as ``[1.0, null,
+    from_bank]``, lists, mappings, or integers beyond 64 bits) holds every value as its JSON
+    text, since a Parquet column has one type: read it back with ``json.loads``.
+    """
+    import json
+
+    keys = list(dict.fromkeys(k for r in runs for k in r.point))
+    columns: dict[str, Any] = {
+        "run_id": [r.run_id for r in runs],
+        "strategy": [r.strategy for r in runs],
+        "seed": pd.Series([r.seed for r in runs], dtype="int64"),
+    }
+    for key in keys:
+        values = [r.point.get(key) for r in runs]
+        kinds = {_kind(v) for v in values if v is not None}
+        if len(kinds) > 1 or kinds & {"json"}:
+            values = [json.dumps(v, sort_keys=True) for v in values]
+        columns[f"param.{key}"] = pd.Series(values, dtype=object if kinds == {"bool"} else None)
+    return pd.DataFrame(columns)
+
+
+def _kind(value: Any) -> str:
+    """The kind of a swept value for the sweep table: bool, number, str or json."""
+    if isinstance(value, bool):
+        return "bool"
+    if isinstance(value, int):
+        return "number" if -(2**63) <= value < 2**63 else "json"
+    if isinstance(value, float):
+        return "number"
+    return "str" if isinstance(value, str) else "json"
+
+
+def write_sweep_table(runs: list[PlannedRun], out_dir: str | Path, name: str) -> Path:
+    """Write :func:`sweep_table` to ``<out_dir>/sweeps/<name>.parquet``; returns its path."""
+    from relaysim.errors import ResultsError
+
+    path = Path(out_dir) / "sweeps" / f"{name}.parquet"
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        sweep_table(runs).to_parquet(path, index=False)
+    except OSError as exc:
+        raise ResultsError(f"{path}: cannot write the sweep table ({exc.strerror or exc})") from None
+    return path
 
 
 def run_status(out_dir: str | Path, run: PlannedRun) -> str:

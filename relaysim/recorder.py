@@ -136,6 +136,8 @@ class Recorder:
         chunk_rows: int = 65_536,
         links: bool = True,
     ) -> None:
+        if not str(out_dir).strip():
+            raise ResultsError("the results folder is empty (--out ''); give a folder, e.g. --out results")
         self.out = Path(out_dir)
         self.part = partition(scenario_name, strategy, seed)
         self.node_ids = node_ids

@@ -1,46 +1,51 @@
-"""Scenario files: YAML in, a validated and frozen :class:`Scenario` out.
+"""The scenario model: a validated and frozen :class:`Scenario` (pydantic).
 
 Keys carry SI units in their names (``speed_mps``, ``altitude_m``, ``period_s``). Unknown keys are
-errors, with the nearest valid key suggested; numbers must be finite. ``--set a.b=c`` overrides
-are applied to the raw document before validation, so they are checked like the file itself.
-Every default and its reason is listed in ``docs/model.md``.
+errors; numbers must be finite, of the right type (no ``true`` for a count, no ``2.7`` for an
+integer, no strings for numbers) and within bounds that keep a run's memory and clock sane.
+Reading files and ``--set`` overrides is :mod:`relaysim.loading`'s job. Every default and its
+reason is listed in ``docs/model.md``.
 """
 
 from __future__ import annotations
 
-import difflib
 import hashlib
 import json
 import math
-import types
-import typing
-from pathlib import Path
 from typing import Annotated, Any, Literal
 
-import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from relaysim.errors import ScenarioError
 from relaysim.kinematics import turn_rate_from_bank
 from relaysim.rates import RateTable
 
-MAX_FILE_BYTES = 1_000_000
-MAX_NODES = 200_000  # expanded YAML nodes (defeats alias bombs)
+#: Bounds that keep a run's clock (integer microseconds, int64) and memory sane.
+MAX_PERIOD_S = 3600.0
+MAX_CONTROL_PERIODS = 10**12
+MAX_MISSION_UAVS = 1000
+MAX_SPEED_MPS = 10_000.0
+MAX_K_FACTOR_DB = 60.0
+
 
 Positive = Annotated[float, Field(gt=0)]
+Speed = Annotated[float, Field(gt=0, le=MAX_SPEED_MPS)]
+Seconds = Annotated[float, Field(ge=0, le=MAX_PERIOD_S)]
+KFactorDb = Annotated[float, Field(ge=-MAX_K_FACTOR_DB, le=MAX_K_FACTOR_DB)]
 NonNegative = Annotated[float, Field(ge=0)]
 XY = tuple[float, float]
 
 
 class _Model(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+    # strict: a count is an integer (not true, not 2.7), a number is a number (not "25"). The
+    # loader validates through JSON, where lists are accepted for tuples and ints for floats.
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False, strict=True)
 
 
 class CirclePath(_Model):
     kind: Literal["circle"]
     center_xy_m: XY
     radius_m: Positive
-    speed_mps: Positive
+    speed_mps: Speed
     clockwise: bool = False
     start_phase: Annotated[float, Field(ge=0, lt=1)] = 0.0
 
@@ -49,15 +54,15 @@ class RectanglePath(_Model):
     kind: Literal["rectangle"]
     center_xy_m: XY
     size_m: tuple[Positive, Positive]
-    speed_mps: Positive
+    speed_mps: Speed
     clockwise: bool = False
     start_phase: Annotated[float, Field(ge=0, lt=1)] = 0.0
 
 
 class PolylinePath(_Model):
     kind: Literal["polyline"]
-    vertices_m: Annotated[list[XY], Field(min_length=2)]
-    speed_mps: Positive
+    vertices_m: Annotated[list[XY], Field(min_length=2, max_length=10_000)]
+    speed_mps: Speed
     start_phase: Annotated[float, Field(ge=0, lt=1)] = 0.0
 
     @model_validator(mode="after")
@@ -88,7 +93,7 @@ class GroundStation(_Model):
 class Relay(_Model):
     start_xy_m: XY
     altitude_m: Positive = 20_000.0
-    speed_mps: Positive = 25.0
+    speed_mps: Speed = 25.0
     start_heading_deg: float = 90.0
     bank_angle_deg: Annotated[float, Field(gt=0, lt=90)] = 5.0
     #: "from_bank": the coordinated-turn rate at bank_angle_deg; null: turn at once (the paper).
@@ -121,9 +126,9 @@ class Channel(_Model):
     d_ref_m: Positive = 100_000.0
     path_loss_exponent: Positive = 2.0
     range_m: Positive = 300_000.0
-    k_factor_gs_db: float = 12.0
-    k_factor_air_db: float = 15.0
-    coherence_time_s: NonNegative = 1.0
+    k_factor_gs_db: KFactorDb = 12.0
+    k_factor_air_db: KFactorDb = 15.0
+    coherence_time_s: Seconds = 1.0
 
     @model_validator(mode="after")
     def _one_source(self) -> Channel:
@@ -141,8 +146,8 @@ class Channel(_Model):
 
 
 class Rates(_Model):
-    thresholds: list[NonNegative]
-    rates_bps: list[NonNegative]
+    thresholds: Annotated[list[NonNegative], Field(max_length=64)]
+    rates_bps: Annotated[list[NonNegative], Field(max_length=65)]
 
     @model_validator(mode="after")
     def _table(self) -> Rates:
@@ -157,21 +162,21 @@ class Rates(_Model):
 
 
 class Csi(_Model):
-    period_s: Positive | None = None  # None: every control period (the paper)
-    latency_s: NonNegative = 0.0
+    period_s: Annotated[float, Field(gt=0, le=MAX_PERIOD_S)] | None = None  # None: every control period
+    latency_s: Seconds = 0.0
     loss_probability: Annotated[float, Field(ge=0, lt=1)] = 0.0
     error_db: NonNegative = 0.0  # std. dev. of the log-normal estimation error
     allow_unaligned_period: bool = False
 
 
 class Duration(_Model):
-    control_periods: Annotated[int, Field(ge=1)]
+    control_periods: Annotated[int, Field(ge=1, le=MAX_CONTROL_PERIODS)]
 
 
 class Record(_Model):
-    every_periods: Annotated[int, Field(ge=1)] = 100
+    every_periods: Annotated[int, Field(ge=1, le=MAX_CONTROL_PERIODS)] = 100
     links: bool = True
-    chunk_rows: Annotated[int, Field(ge=16)] = 16_384
+    chunk_rows: Annotated[int, Field(ge=16, le=1_000_000)] = 16_384
 
 
 class Scenario(_Model):
@@ -179,16 +184,17 @@ class Scenario(_Model):
 
     name: Annotated[str, Field(min_length=1, pattern=r"^[A-Za-z0-9_.-]+$")]
     description: str = ""
-    seed: Annotated[int, Field(ge=0)] = 0
+    seed: Annotated[int, Field(ge=0, le=2**63 - 1)] = 0
     strategy: str = "capf"
     strategy_params: dict[str, dict[str, Any]] = {}
     #: auto: fused when the strategy and every model have compiled kernels, else event.
     mode: Literal["auto", "event", "fused"] = "auto"
-    control_period_s: Positive = 0.01
+    #: At least a microsecond: the clock counts integer microseconds.
+    control_period_s: Annotated[float, Field(ge=1e-6, le=MAX_PERIOD_S)] = 0.01
     duration: Duration
     ground_station: GroundStation = GroundStation()
     relay: Relay
-    mission_uavs: Annotated[list[MissionUav], Field(min_length=1)]
+    mission_uavs: Annotated[list[MissionUav], Field(min_length=1, max_length=MAX_MISSION_UAVS)]
     channel: Channel = Channel()
     rates: Literal["table1", "table2"] | Rates = "table1"
     csi: Csi = Csi()
@@ -262,269 +268,23 @@ class Scenario(_Model):
         }
 
 
-# Loading ------------------------------------------------------------------------------------
+# The loaders live in relaysim.loading; these names stay importable from here.
+_LOADING = (
+    "apply_override",
+    "bundled_scenario_dirs",
+    "bundled_scenarios",
+    "check_strategy_names",
+    "find_scenario",
+    "load_scenario",
+    "read_yaml",
+    "resolve_extends",
+    "scenario_from_dict",
+)
 
 
-def load_scenario(
-    path: str | Path, overrides: typing.Sequence[str] = (), *, imports: typing.Collection[str] = ()
-) -> Scenario:
-    """Read, override and validate a scenario file. Raises :class:`ScenarioError`.
+def __getattr__(name: str):
+    if name in _LOADING:
+        from relaysim import loading
 
-    A file (and ``--set``) names strategies by registered name only: a ``module:attr`` name
-    would import code, and is accepted only if it is in ``imports``, the names the person asked
-    for on the command line (see :func:`check_strategy_names`)."""
-    path = Path(path)
-    raw = resolve_extends(read_yaml(path), path)
-    if path.suffix == ".json":
-        raw.pop("derived", None)  # a run's stored scenario.json: re-run it exactly
-    for item in overrides:
-        apply_override(raw, item)
-    check_strategy_names(raw, str(path), imports)
-    return scenario_from_dict(raw, source=str(path))
-
-
-def check_strategy_names(raw: dict[str, Any], source: str, imports: typing.Collection[str] = ()) -> None:
-    """Refuse ``module:attr`` strategy names (``strategy`` and ``strategy_params`` keys) in a
-    file: importing a module runs its code, which a data file must never be able to ask for.
-    Names in ``imports`` (asked for on the command line) and registered names pass."""
-    names = []
-    if isinstance(raw.get("strategy"), str):
-        names.append(("strategy", raw["strategy"]))
-    params = raw.get("strategy_params")
-    if isinstance(params, dict):
-        names += [(f"strategy_params.{key}", key) for key in params if isinstance(key, str)]
-    for where, name in names:
-        if ":" in name and name not in imports:
-            from relaysim import registry
-
-            if name in registry.available():
-                continue
-            raise ScenarioError(
-                f"{source}: {where}: '{name}' would import code; files name strategies only by their "
-                f"registered name (see `relaysim strategies`); to run a class from a module, ask for "
-                f"it on the command line: --strategy {name}"
-            )
-
-
-def read_yaml(path: Path) -> dict[str, Any]:
-    try:
-        size = path.stat().st_size
-    except FileNotFoundError:
-        raise ScenarioError(f"{path}: no such scenario file") from None
-    except OSError as exc:
-        raise ScenarioError(f"{path}: cannot read ({exc.strerror})") from None
-    if size > MAX_FILE_BYTES:
-        raise ScenarioError(f"{path}: {size} bytes is too large for a scenario (limit {MAX_FILE_BYTES})")
-    try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ScenarioError(f"{path}: cannot read ({exc})") from None
-    try:
-        data = yaml.safe_load(text)
-    except yaml.MarkedYAMLError as exc:
-        mark = exc.problem_mark or exc.context_mark
-        where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark else ""
-        context = ""
-        if exc.context and exc.context_mark and exc.context_mark is not mark:
-            context = f" ({exc.context} started at line {exc.context_mark.line + 1})"
-        raise ScenarioError(f"{path}: YAML syntax error at {where}{exc.problem}{context}") from None
-    except yaml.YAMLError as exc:
-        raise ScenarioError(f"{path}: YAML error: {exc}") from None
-    if not isinstance(data, dict):
-        raise ScenarioError(f"{path}: a scenario must be a YAML mapping, got {type(data).__name__}")
-    _check_size(data, str(path))
-    return data
-
-
-def resolve_extends(raw: dict[str, Any], path: Path, seen: frozenset[Path] = frozenset()) -> dict:
-    """Merge a scenario onto the file its ``extends`` key names (relative to its own folder).
-
-    Mappings merge key by key; lists of mappings with ``id`` keys merge item by item on ``id``
-    (new ids are appended); any other value replaces the base's.
-    """
-    base_name = raw.pop("extends", None)
-    if base_name is None:
-        return raw
-    if not isinstance(base_name, str):
-        raise ScenarioError(f"{path}: extends must be a file name, got {base_name!r}")
-    base_path = (path.parent / base_name).resolve()
-    if base_path in seen or base_path == path.resolve():
-        raise ScenarioError(f"{path}: extends {base_name} makes a cycle")
-    base = resolve_extends(read_yaml(base_path), base_path, seen | {path.resolve()})
-    return _merge(base, raw)
-
-
-def _merge(base: Any, over: Any) -> Any:
-    if isinstance(base, dict) and isinstance(over, dict):
-        out = dict(base)
-        for key, value in over.items():
-            out[key] = _merge(base[key], value) if key in base else value
-        return out
-    if _is_id_list(base) and _is_id_list(over):
-        items = list(base)
-        index = {item["id"]: i for i, item in enumerate(items)}
-        for item in over:
-            if item["id"] in index:
-                items[index[item["id"]]] = _merge(items[index[item["id"]]], item)
-            else:
-                items.append(item)
-        return items
-    return over
-
-
-def _is_id_list(value: Any) -> bool:
-    return isinstance(value, list) and all(isinstance(v, dict) and "id" in v for v in value)
-
-
-def find_scenario(name_or_path: str | None) -> Path:
-    """A scenario file path: the bundled default, a bundled name (``paper-s2``) or a path."""
-    name = name_or_path or "default"
-    path = Path(name)
-    if path.suffix in (".yaml", ".yml") or path.exists():
-        return path
-    for folder in bundled_scenario_dirs():
-        candidate = folder / f"{name}.yaml"
-        if candidate.exists():
-            return candidate
-    names = ", ".join(bundled_scenarios()) or "none"
-    raise ScenarioError(f"{name}: no such scenario file, and not a bundled scenario ({names})")
-
-
-def bundled_scenario_dirs() -> list[Path]:
-    """Where bundled scenarios live: inside the wheel, or the source tree's scenarios/."""
-    here = Path(__file__).resolve().parent
-    return [d for d in (here / "_scenarios", here.parent / "scenarios") if d.is_dir()]
-
-
-def bundled_scenarios() -> list[str]:
-    return sorted({p.stem for d in bundled_scenario_dirs() for p in d.glob("*.yaml")})
-
-
-def _check_size(data: Any, source: str) -> None:
-    """Refuse documents that expand (through aliases) into more than MAX_NODES nodes."""
-    budget = MAX_NODES
-    stack = [data]
-    while stack:
-        node = stack.pop()
-        budget -= 1
-        if budget < 0:
-            raise ScenarioError(
-                f"{source}: document expands to more than {MAX_NODES} nodes (YAML aliases?); refusing it"
-            )
-        if isinstance(node, dict):
-            stack.extend(node.values())
-        elif isinstance(node, list):
-            stack.extend(node)
-
-
-def apply_override(raw: dict[str, Any], item: str) -> None:
-    """Apply one ``a.b.c=value`` override in place; ``value`` is parsed as YAML."""
-    key, sep, text = item.partition("=")
-    if not sep or not key.strip():
-        raise ScenarioError(f"--set {item!r}: expected KEY.PATH=VALUE")
-    try:
-        value = yaml.safe_load(text)
-    except yaml.YAMLError:
-        raise ScenarioError(f"--set {item!r}: value is not valid YAML") from None
-    parts = key.strip().split(".")
-    node: Any = raw
-    for i, part in enumerate(parts):
-        last = i == len(parts) - 1
-        if isinstance(node, list):
-            if not part.isdigit() or int(part) >= len(node):
-                raise ScenarioError(f"--set {key}: '{part}' is not an index of a list of {len(node)}")
-            if last:
-                node[int(part)] = value
-            else:
-                node = node[int(part)]
-        elif isinstance(node, dict):
-            if last:
-                node[part] = value
-            else:
-                if not isinstance(node.get(part), (dict, list)):
-                    node[part] = {} if node.get(part) is None else node[part]
-                    if not isinstance(node[part], (dict, list)):
-                        raise ScenarioError(f"--set {key}: '{part}' is a value, not a section")
-                node = node[part]
-        else:
-            raise ScenarioError(f"--set {key}: cannot descend into a value at '{part}'")
-
-
-def scenario_from_dict(raw: dict[str, Any], source: str = "<scenario>") -> Scenario:
-    try:
-        return Scenario.model_validate(raw)
-    except ValidationError as exc:
-        raise ScenarioError(_first_error(exc, source)) from None
-
-
-def _first_error(exc: ValidationError, source: str) -> str:
-    errors = exc.errors(include_url=False)
-    # A union reports one error per member; the literal member's is rarely the useful one.
-    err = next((e for e in errors if e["type"] != "literal_error"), errors[0])
-    loc = err["loc"]
-    where = _format_loc(loc)
-    if err["type"] == "extra_forbidden":
-        valid = _valid_keys(loc[:-1])
-        hint = difflib.get_close_matches(str(loc[-1]), valid, n=1, cutoff=0.5)
-        msg = f"unknown key '{loc[-1]}'"
-        msg += f"; did you mean '{hint[0]}'?" if hint else f"; valid keys: {', '.join(valid)}"
-    else:
-        msg = err["msg"]
-        if "input" in err and not isinstance(err["input"], (dict, list)):
-            msg += f" (got {err['input']!r})"
-    more = f" (and {len(errors) - 1} more problems)" if len(errors) > 1 else ""
-    return f"{source}: {where}: {msg}{more}" if where else f"{source}: {msg}{more}"
-
-
-def _format_loc(loc: tuple) -> str:
-    out = ""
-    for part in loc:
-        if isinstance(part, int):
-            out += f"[{part}]"
-        elif part in (
-            "circle",
-            "rectangle",
-            "polyline",
-            "function-after[_table(), Rates]",
-        ) or part.startswith(("function-", "literal[", "float", "constrained")):
-            continue
-        else:
-            out += f".{part}" if out else str(part)
-    return out
-
-
-def _valid_keys(loc: tuple) -> list[str]:
-    """Field names of the model found at ``loc`` inside :class:`Scenario`."""
-    model: Any = Scenario
-    for part in loc:
-        if isinstance(part, int):
-            continue
-        if isinstance(part, str) and model is not None and part in getattr(model, "model_fields", {}):
-            model = _model_of(model.model_fields[part].annotation, None)
-        else:
-            model = _model_of(model, part)
-        if model is None:
-            return []
-    return sorted(getattr(model, "model_fields", {}))
-
-
-def _model_of(annotation: Any, tag: str | None) -> Any:
-    """The BaseModel inside an annotation (through Optional, list, Union, Annotated)."""
-    if isinstance(annotation, type) and issubclass(annotation, BaseModel):
-        return annotation
-    args = typing.get_args(annotation)
-    origin = typing.get_origin(annotation)
-    if origin is Annotated:
-        return _model_of(args[0], tag)
-    if origin in (typing.Union, types.UnionType, list, tuple):
-        models = [m for a in args if (m := _model_of(a, tag)) is not None]
-        if tag is not None:
-            tagged = (
-                [m for m in models if typing.get_args(m.model_fields.get("kind").annotation) == (tag,)]
-                if all("kind" in m.model_fields for m in models)
-                else []
-            )
-            if tagged:
-                return tagged[0]
-        return models[0] if models else None
-    return None
+        return getattr(loading, name)
+    raise AttributeError(f"module 'relaysim.scenario' has no attribute {name!r}")

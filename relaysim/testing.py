@@ -29,8 +29,9 @@ import pandas as pd
 from relaysim.engine.run import make_context, simulate_with, with_run_settings
 from relaysim.engine.world import World
 from relaysim.errors import RelaysimError
+from relaysim.loading import scenario_from_dict
 from relaysim.results import load_results
-from relaysim.scenario import Scenario, scenario_from_dict
+from relaysim.scenario import Scenario
 from relaysim.strategy import Decision, Observation, info_number
 
 CHECK_SCENARIO: dict[str, Any] = {

@@ -165,3 +165,52 @@ def test_run_mode_option(tiny_file, tmp_path, mode):
     result = CliRunner().invoke(cli, ["run", str(tiny_file), "--mode", mode, "--out", str(tmp_path)])
     assert result.exit_code == 0, result.output
     assert "mode" in result.output and pd.read_parquet(tmp_path / "summary")["mode"].tolist() == [mode]
+
+
+INTERRUPT = """
+from relaysim.strategy import Decision
+class CtrlC:
+    name = "ctrl-c"
+    def reset(self, ctx): pass
+    def decide(self, obs):
+        raise KeyboardInterrupt
+"""
+
+
+def test_ctrl_c_exits_130_without_a_traceback(tmp_path, tiny_file):
+    (tmp_path / "ctrlc_plugin.py").write_text(INTERRUPT)
+    env = {**os.environ, "PYTHONPATH": str(tmp_path)}
+    done = run_cli(
+        "run", str(tiny_file), "--strategy", "ctrlc_plugin:CtrlC", "--out", str(tmp_path / "o"), env=env
+    )
+    assert done.returncode == 130 and done.stderr.strip() == "interrupted"
+
+
+@pytest.mark.parametrize(
+    ("args", "expected"),
+    [
+        (["compare", "{tiny}", "--jobs", "100000"], "--jobs"),
+        (["sweep", "{tiny}", "--jobs", "0"], "--jobs"),
+        (["compare", "{tiny}", "-r", "100000000"], "--replications"),
+        (["run", "{tiny}", "--out", ""], "the results folder is empty"),
+        (
+            ["run", "{tiny}", "--set", "strategy_params.fixed.radius_m=-5"],
+            "strategy_params.fixed: strategy 'fixed'",
+        ),
+        (["validate", "{tiny}", "--set", "strategy_params.fixed.radius_m=.nan"], "strategy_params.fixed"),
+        (
+            ["validate", "{tiny}", "--set", "strategy_params.nope={}"],
+            "strategy_params.nope: unknown strategy",
+        ),
+    ],
+)
+def test_bounds_and_other_strategies_params_are_one_line(tmp_path, tiny_file, args, expected):
+    done = run_cli(*[a.replace("{tiny}", str(tiny_file)) for a in args], cwd=tmp_path)
+    assert done.returncode in (1, 2) and expected in done.stderr and "Traceback" not in done.stderr
+    assert not (tmp_path / "trace").exists()  # --out '' wrote nothing into the working folder
+
+
+def test_strategies_fits_80_columns():
+    done = run_cli("strategies", env={**os.environ, "COLUMNS": "80"})
+    assert done.returncode == 0 and "capf" in done.stdout
+    assert max(len(line) for line in done.stdout.splitlines()) <= 80

@@ -18,7 +18,14 @@ from relaysim.engine.decision import bind_decision
 from relaysim.engine.period import run_stretch
 from relaysim.engine.state import RATE_SUM, set_recording, totals
 from relaysim.engine.world import BLOCK_PERIODS, STREAM_STRATEGY, World, build_channel, stream
-from relaysim.errors import PLUGIN_ERRORS, ScenarioError, StrategyLoadError, StrategyRuntimeError
+from relaysim.errors import (
+    PLUGIN_ERRORS,
+    ScenarioError,
+    StrategyLoadError,
+    StrategyNotFoundError,
+    StrategyRuntimeError,
+)
+from relaysim.loading import scenario_from_dict
 from relaysim.recorder import Recorder
 from relaysim.scenario import Scenario
 from relaysim.strategy import FusedDecide, InfoBuffer, StrategyContext
@@ -53,7 +60,7 @@ def with_run_settings(
         update["seed"] = seed
     if not update:
         return scenario
-    return Scenario.model_validate({**scenario.model_dump(), **update})
+    return scenario_from_dict({**scenario.model_dump(mode="json"), **update})
 
 
 def make_context(scenario: Scenario, world: World | None = None) -> StrategyContext:
@@ -77,6 +84,19 @@ def make_context(scenario: Scenario, world: World | None = None) -> StrategyCont
     )
 
 
+def check_strategy_params(s: Scenario) -> None:
+    """Build every strategy the scenario gives parameters for, so a bad parameter of a strategy
+    that is not the one being run is reported too (one line naming the key). Names that would
+    import a module are skipped: only the command line may ask for those."""
+    for name, params in s.strategy_params.items():
+        if ":" in name and name != s.strategy:
+            continue
+        try:
+            registry.create(name, params)
+        except (StrategyLoadError, StrategyNotFoundError) as exc:
+            raise type(exc)(f"strategy_params.{name}: {exc}") from None
+
+
 def simulate(
     scenario: Scenario,
     *,
@@ -93,6 +113,7 @@ def simulate(
     a run that fails part-way leaves its recorded chunks readable and its manifest ``failed``.
     """
     s = with_run_settings(scenario, strategy, seed, mode)
+    check_strategy_params(s)
     origin = registry.info(s.strategy)
     instance = registry.create(s.strategy, s.params_for(s.strategy))
     return simulate_with(instance, s, out_dir=out_dir, progress=progress, origin=origin, run_id=run_id)

@@ -1,0 +1,351 @@
+"""Reading scenario files: YAML in (with size, node and depth limits), ``extends``, ``--set``
+overrides, strategy names checked, then validation into a :class:`~relaysim.scenario.Scenario`
+with errors that name the file, the key path and what to fix.
+
+Only regular files are read, and never more than ``MAX_FILE_BYTES`` of them, so a device, a FIFO
+or a huge file cannot hang or exhaust memory; YAML aliases and nesting are bounded the same way
+for files and ``--set`` values; duplicate keys are errors.
+"""
+
+from __future__ import annotations
+
+import difflib
+import json
+import re
+import stat
+import types
+import typing
+from pathlib import Path
+from typing import Annotated, Any
+
+import yaml
+from pydantic import BaseModel, ValidationError
+
+from relaysim.errors import ScenarioError
+from relaysim.scenario import Scenario
+
+MAX_FILE_BYTES = 1_000_000
+MAX_NODES = 200_000  # expanded YAML nodes (defeats alias bombs)
+MAX_DEPTH = 64  # nesting of mappings and lists
+
+
+def load_scenario(
+    path: str | Path, overrides: typing.Sequence[str] = (), *, imports: typing.Collection[str] = ()
+) -> Scenario:
+    """Read, override and validate a scenario file. Raises :class:`ScenarioError`.
+
+    A file (and ``--set``) names strategies by registered name only: a ``module:attr`` name
+    would import code, and is accepted only if it is in ``imports``, the names the person asked
+    for on the command line (see :func:`check_strategy_names`)."""
+    path = Path(path)
+    raw = resolve_extends(read_yaml(path), path)
+    if path.suffix == ".json":
+        raw.pop("derived", None)  # a run's stored scenario.json: re-run it exactly
+    for item in overrides:
+        apply_override(raw, item)
+    check_strategy_names(raw, str(path), imports)
+    return scenario_from_dict(raw, source=str(path))
+
+
+def check_strategy_names(raw: dict[str, Any], source: str, imports: typing.Collection[str] = ()) -> None:
+    """Refuse ``module:attr`` strategy names (``strategy`` and ``strategy_params`` keys) in a
+    file: importing a module runs its code, which a data file must never be able to ask for.
+    Names in ``imports`` (asked for on the command line) and registered names pass."""
+    names = []
+    if isinstance(raw.get("strategy"), str):
+        names.append(("strategy", raw["strategy"]))
+    params = raw.get("strategy_params")
+    if isinstance(params, dict):
+        names += [(f"strategy_params.{key}", key) for key in params if isinstance(key, str)]
+    for where, name in names:
+        if ":" in name and name not in imports:
+            from relaysim import registry
+
+            if name in registry.available():
+                continue
+            raise ScenarioError(
+                f"{source}: {where}: '{name}' would import code; files name strategies only by their "
+                f"registered name (see `relaysim strategies`); to run a class from a module, ask for "
+                f"it on the command line: --strategy {name}"
+            )
+
+
+class _Loader(yaml.SafeLoader):
+    """PyYAML's safe loader, refusing duplicate keys (the last would silently win)."""
+
+
+def _mapping(loader: _Loader, node: yaml.MappingNode, deep: bool = False) -> dict:
+    seen: dict = {}
+    for key_node, _ in node.value:
+        key = loader.construct_object(key_node, deep=deep)
+        try:
+            duplicate = key in seen
+        except TypeError:  # an unhashable key: let the constructor say so
+            break
+        if duplicate:
+            mark = key_node.start_mark
+            raise yaml.constructor.ConstructorError(
+                None, None, f"duplicate key {key!r} (first at line {seen[key] + 1})", mark
+            )
+        seen[key] = key_node.start_mark.line
+    return loader.construct_mapping(node, deep=deep)
+
+
+_Loader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _mapping)
+
+
+def parse_yaml(text: str, source: str) -> Any:
+    """``text`` as YAML data (safe constructors, no duplicate keys, bounded nesting); errors
+    are one-line ScenarioErrors naming ``source``."""
+    try:
+        return yaml.load(text, Loader=_Loader)  # noqa: S506 - _Loader is a SafeLoader
+    except yaml.MarkedYAMLError as exc:
+        mark = exc.problem_mark or exc.context_mark
+        where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark else ""
+        context = ""
+        if exc.context and exc.context_mark and exc.context_mark is not mark:
+            context = f" ({exc.context} started at line {exc.context_mark.line + 1})"
+        raise ScenarioError(f"{source}: YAML syntax error at {where}{exc.problem}{context}") from None
+    except yaml.YAMLError as exc:
+        raise ScenarioError(f"{source}: YAML error: {exc}") from None
+    except RecursionError:
+        raise ScenarioError(f"{source}: YAML nested too deeply (more than {MAX_DEPTH} levels)") from None
+
+
+def read_text_file(path: Path, what: str = "scenario") -> str:
+    """The text of a regular file of at most MAX_FILE_BYTES (a device, a FIFO or a folder is
+    refused before it is opened; the limit is enforced on what is read, not on what stat says)."""
+    try:
+        info = path.stat()
+    except FileNotFoundError:
+        raise ScenarioError(f"{path}: no such {what} file") from None
+    except OSError as exc:
+        raise ScenarioError(f"{path}: cannot read ({exc.strerror})") from None
+    if not stat.S_ISREG(info.st_mode):
+        raise ScenarioError(f"{path}: not a regular file; a {what} must be a YAML file")
+    try:
+        with open(path, "rb") as f:
+            data = f.read(MAX_FILE_BYTES + 1)
+    except OSError as exc:
+        raise ScenarioError(f"{path}: cannot read ({exc.strerror})") from None
+    if len(data) > MAX_FILE_BYTES:
+        raise ScenarioError(f"{path}: more than {MAX_FILE_BYTES} bytes is too large for a {what}")
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ScenarioError(f"{path}: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
+
+
+def read_yaml(path: Path, what: str = "scenario") -> dict[str, Any]:
+    """A YAML mapping from a file, within the limits of the module docstring."""
+    data = parse_yaml(read_text_file(path, what), str(path))
+    if not isinstance(data, dict):
+        raise ScenarioError(f"{path}: a {what} must be a YAML mapping, got {type(data).__name__}")
+    _check_size(data, str(path))
+    return data
+
+
+def resolve_extends(raw: dict[str, Any], path: Path, seen: frozenset[Path] = frozenset()) -> dict:
+    """Merge a scenario onto the file its ``extends`` key names (relative to its own folder).
+
+    Mappings merge key by key; lists of mappings with ``id`` keys merge item by item on ``id``
+    (new ids are appended); any other value replaces the base's.
+    """
+    base_name = raw.pop("extends", None)
+    if base_name is None:
+        return raw
+    if not isinstance(base_name, str):
+        raise ScenarioError(f"{path}: extends must be a file name, got {base_name!r}")
+    base_path = (path.parent / base_name).resolve()
+    if base_path in seen or base_path == path.resolve():
+        raise ScenarioError(f"{path}: extends {base_name} makes a cycle")
+    base = resolve_extends(read_yaml(base_path), base_path, seen | {path.resolve()})
+    return _merge(base, raw)
+
+
+def _merge(base: Any, over: Any) -> Any:
+    if isinstance(base, dict) and isinstance(over, dict):
+        out = dict(base)
+        for key, value in over.items():
+            out[key] = _merge(base[key], value) if key in base else value
+        return out
+    if _is_id_list(base) and _is_id_list(over):
+        items = list(base)
+        index = {item["id"]: i for i, item in enumerate(items)}
+        for item in over:
+            if item["id"] in index:
+                items[index[item["id"]]] = _merge(items[index[item["id"]]], item)
+            else:
+                items.append(item)
+        return items
+    return over
+
+
+def _is_id_list(value: Any) -> bool:
+    return isinstance(value, list) and all(isinstance(v, dict) and "id" in v for v in value)
+
+
+def find_scenario(name_or_path: str | None) -> Path:
+    """A scenario file path: the bundled default, a bundled name (``paper-s2``) or a path."""
+    name = name_or_path or "default"
+    path = Path(name)
+    if path.suffix in (".yaml", ".yml", ".json") or path.exists():
+        return path
+    if not re.fullmatch(r"[A-Za-z0-9_][A-Za-z0-9_.-]*", name):
+        # Not a bundled name: never look for it (``../x`` must not reach outside the folder).
+        raise ScenarioError(f"{name}: no such scenario file")
+    for folder in bundled_scenario_dirs():
+        candidate = folder / f"{name}.yaml"
+        if candidate.exists():
+            return candidate
+    names = ", ".join(bundled_scenarios()) or "none"
+    raise ScenarioError(f"{name}: no such scenario file, and not a bundled scenario ({names})")
+
+
+def bundled_scenario_dirs() -> list[Path]:
+    """Where bundled scenarios live: inside the wheel, or the source tree's scenarios/."""
+    here = Path(__file__).resolve().parent
+    return [d for d in (here / "_scenarios", here.parent / "scenarios") if d.is_dir()]
+
+
+def bundled_scenarios() -> list[str]:
+    return sorted({p.stem for d in bundled_scenario_dirs() for p in d.glob("*.yaml")})
+
+
+def _check_size(data: Any, source: str) -> None:
+    """Refuse documents that expand (through aliases) into more than MAX_NODES nodes or nest
+    deeper than MAX_DEPTH."""
+    budget = MAX_NODES
+    stack = [(data, 0)]
+    while stack:
+        node, depth = stack.pop()
+        budget -= 1
+        if budget < 0:
+            raise ScenarioError(
+                f"{source}: document expands to more than {MAX_NODES} nodes (YAML aliases?); refusing it"
+            )
+        if depth > MAX_DEPTH:
+            raise ScenarioError(f"{source}: nested more than {MAX_DEPTH} levels deep; refusing it")
+        if isinstance(node, dict):
+            stack.extend((v, depth + 1) for v in node.values())
+        elif isinstance(node, list):
+            stack.extend((v, depth + 1) for v in node)
+
+
+def apply_override(raw: dict[str, Any], item: str) -> None:
+    """Apply one ``a.b.c=value`` override in place; ``value`` is parsed as YAML."""
+    key, sep, text = item.partition("=")
+    if not sep or not key.strip():
+        raise ScenarioError(f"--set {item[:80]!r}: expected KEY.PATH=VALUE")
+    if len(item) > MAX_FILE_BYTES:
+        raise ScenarioError(f"--set {key[:80]}: more than {MAX_FILE_BYTES} characters; use a file")
+    value = parse_yaml(text, f"--set {key}")
+    _check_size(value, f"--set {key}")
+    parts = key.strip().split(".")
+    node: Any = raw
+    for i, part in enumerate(parts):
+        last = i == len(parts) - 1
+        if isinstance(node, list):
+            if not part.isdigit() or int(part) >= len(node):
+                raise ScenarioError(f"--set {key}: '{part}' is not an index of a list of {len(node)}")
+            if last:
+                node[int(part)] = value
+            else:
+                node = node[int(part)]
+        elif isinstance(node, dict):
+            if last:
+                node[part] = value
+            else:
+                if not isinstance(node.get(part), (dict, list)):
+                    node[part] = {} if node.get(part) is None else node[part]
+                    if not isinstance(node[part], (dict, list)):
+                        raise ScenarioError(f"--set {key}: '{part}' is a value, not a section")
+                node = node[part]
+        else:
+            raise ScenarioError(f"--set {key}: cannot descend into a value at '{part}'")
+
+
+def scenario_from_dict(raw: dict[str, Any], source: str = "<scenario>") -> Scenario:
+    """Validate a raw scenario document (through JSON: see ``relaysim.scenario._Model``)."""
+    try:
+        text = json.dumps(raw, allow_nan=True)
+    except (TypeError, ValueError) as exc:
+        raise ScenarioError(f"{source}: {exc} (use numbers, strings, lists and mappings only)") from None
+    try:
+        return Scenario.model_validate_json(text)
+    except ValidationError as exc:
+        raise ScenarioError(_first_error(exc, source)) from None
+
+
+def _first_error(exc: ValidationError, source: str) -> str:
+    errors = exc.errors(include_url=False)
+    # A union reports one error per member; the literal member's is rarely the useful one.
+    err = next((e for e in errors if e["type"] != "literal_error"), errors[0])
+    loc = err["loc"]
+    where = _format_loc(loc)
+    if err["type"] == "extra_forbidden":
+        valid = _valid_keys(loc[:-1])
+        hint = difflib.get_close_matches(str(loc[-1]), valid, n=1, cutoff=0.5)
+        msg = f"unknown key '{loc[-1]}'"
+        msg += f"; did you mean '{hint[0]}'?" if hint else f"; valid keys: {', '.join(valid)}"
+    else:
+        msg = err["msg"]
+        if "input" in err and not isinstance(err["input"], (dict, list)):
+            msg += f" (got {err['input']!r})"
+    more = f" (and {len(errors) - 1} more problems)" if len(errors) > 1 else ""
+    return f"{source}: {where}: {msg}{more}" if where else f"{source}: {msg}{more}"
+
+
+def _format_loc(loc: tuple) -> str:
+    out = ""
+    for part in loc:
+        if isinstance(part, int):
+            out += f"[{part}]"
+        elif part in (
+            "circle",
+            "rectangle",
+            "polyline",
+            "function-after[_table(), Rates]",
+        ) or part.startswith(("function-", "literal[", "float", "constrained")):
+            continue
+        else:
+            out += f".{part}" if out else str(part)
+    return out
+
+
+def _valid_keys(loc: tuple) -> list[str]:
+    """Field names of the model found at ``loc`` inside :class:`Scenario` (a union member is
+    picked by the tag pydantic puts after its field, e.g. ``path.polyline``)."""
+    model: Any = Scenario
+    for i, part in enumerate(loc):
+        if isinstance(part, int):
+            continue
+        fields = getattr(model, "model_fields", {}) if model is not None else {}
+        if isinstance(part, str) and part in fields:
+            following = loc[i + 1] if i + 1 < len(loc) and isinstance(loc[i + 1], str) else None
+            model = _model_of(fields[part].annotation, following)
+        elif model is None:
+            return []
+    return sorted(getattr(model, "model_fields", {}))
+
+
+def _model_of(annotation: Any, tag: str | None) -> Any:
+    """The BaseModel inside an annotation (through Optional, list, Union, Annotated)."""
+    if isinstance(annotation, type) and issubclass(annotation, BaseModel):
+        return annotation
+    args = typing.get_args(annotation)
+    origin = typing.get_origin(annotation)
+    if origin is Annotated:
+        return _model_of(args[0], tag)
+    if origin in (typing.Union, types.UnionType, list, tuple):
+        models = [m for a in args if (m := _model_of(a, tag)) is not None]
+        if tag is not None:
+            tagged = (
+                [m for m in models if typing.get_args(m.model_fields.get("kind").annotation) == (tag,)]
+                if all("kind" in m.model_fields for m in models)
+                else []
+            )
+            if tagged:
+                return tagged[0]
+        return models[0] if models else None
+    return None
