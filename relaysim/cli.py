@@ -58,6 +58,14 @@ def _SCHEDULER(f):
         help="local: a process pool of --jobs workers (default); dask: a Dask cluster (--scheduler, or a "
         "LocalCluster of --jobs workers).",
     )(f)
+    f = click.option(
+        "--connect-timeout",
+        type=click.FloatRange(min=0.1, max=600),
+        default=10.0,
+        show_default=True,
+        metavar="SECONDS",
+        help="How long to try reaching the --scheduler.",
+    )(f)
     return click.option(
         "--scheduler",
         metavar="ADDRESS",
@@ -191,7 +199,19 @@ def _print_summary(r, path) -> None:
 @_scenario_options
 @click.option("--out", "out_dir", default="results", show_default=True, metavar="DIR", help="Results folder.")
 @click.option("--quiet", "-q", is_flag=True, help="No progress bar.")
-def compare(scenario, names, replications, first_seed, jobs, scheduler, executor, overrides, out_dir, quiet):
+def compare(
+    scenario,
+    names,
+    replications,
+    first_seed,
+    jobs,
+    scheduler,
+    executor,
+    connect_timeout,
+    overrides,
+    out_dir,
+    quiet,
+):
     """Paired comparison: every strategy on the same seeds (common random numbers).
 
     Prints, per strategy, the mean throughput with a 95% confidence interval across
@@ -202,7 +222,8 @@ def compare(scenario, names, replications, first_seed, jobs, scheduler, executor
 
     scheduler = _scheduler(executor, scheduler)
     from relaysim import registry
-    from relaysim.experiment import check_strategies, compare_table, run_comparison
+    from relaysim.experiment import check_strategies
+    from relaysim.experiment import compare as compare_runs
     from relaysim.loading import find_scenario, load_scenario
 
     strategies = [n.strip() for n in names.split(",") if n.strip()]
@@ -215,31 +236,20 @@ def compare(scenario, names, replications, first_seed, jobs, scheduler, executor
     seed0 = s.seed if first_seed is None else first_seed
     seeds = list(range(seed0, seed0 + replications))
     total = len(seeds) * len(strategies)
-    if quiet:
-        run_comparison(s, strategies, seeds, out_dir, jobs or os.cpu_count() or 1, scheduler=scheduler)
-    else:
-        with Progress(
-            TextColumn("[bold]runs"),
-            BarColumn(),
-            MofNCompleteColumn(),
-            TimeRemainingColumn(),
-            console=err,
-            transient=True,
-        ) as bar:
-            task = bar.add_task("", total=total)
-            run_comparison(
-                s,
-                strategies,
-                seeds,
-                out_dir,
-                jobs or os.cpu_count() or 1,
-                progress=lambda: bar.advance(task),
-                scheduler=scheduler,
-            )
-    table = compare_table(out_dir, s.name, strategies, seeds)
-    folder = Path(out_dir) / "compare"
-    folder.mkdir(parents=True, exist_ok=True)
-    table.to_parquet(folder / f"{s.name}.parquet", index=False)
+    jobs = jobs or os.cpu_count() or 1
+    with Progress(
+        TextColumn("[bold]runs"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeRemainingColumn(),
+        console=err,
+        transient=True,
+        disable=quiet,
+    ) as bar:
+        task = bar.add_task("", total=total)
+        table, path = compare_runs(
+            s, strategies, seeds, out_dir, jobs, lambda: bar.advance(task), scheduler, connect_timeout
+        )
     t = Table(
         title=f"relaysim compare: {s.name}, {replications} paired replications (seeds {seeds[0]}-{seeds[-1]})"
     )
@@ -258,7 +268,7 @@ def compare(scenario, names, replications, first_seed, jobs, scheduler, executor
             f"{row.advantage_ratio:.3f}",
         )
     out.print(t)
-    out.print(f"results: {out_dir}/ (comparison table: {folder / (s.name + '.parquet')})", soft_wrap=True)
+    out.print(f"results: {out_dir}/ (comparison table: {path})", soft_wrap=True)
 
 
 @cli.command()
@@ -285,7 +295,9 @@ def compare(scenario, names, replications, first_seed, jobs, scheduler, executor
     help="Progress display: a bar, or a JSON line per finished run on stderr (for scripts).",
 )
 @click.option("--quiet", "-q", is_flag=True, help="No progress display.")
-def sweep(sweep_file, jobs, scheduler, executor, out_dir, fail_fast, dry_run, progress_mode, quiet):
+def sweep(
+    sweep_file, jobs, scheduler, executor, connect_timeout, out_dir, fail_fast, dry_run, progress_mode, quiet
+):
     """Run a parameter sweep: grid and zipped axes x strategies x seeds, resumable.
 
     The run matrix and every run's id (a hash of the resolved scenario, strategy, parameters and
@@ -312,7 +324,7 @@ def sweep(sweep_file, jobs, scheduler, executor, out_dir, fail_fast, dry_run, pr
     from relaysim.progress import Campaign
 
     with Campaign(todo, jobs, "quiet" if quiet else progress_mode, err) as campaign:
-        report = run_sweep(runs, out_dir, jobs, fail_fast, campaign.update, scheduler)
+        report = run_sweep(runs, out_dir, jobs, fail_fast, campaign.update, scheduler, connect_timeout)
     out.print(
         f"done {len(report['done'])}, skipped {len(report['skipped'])} (complete), "
         f"failed {len(report['failed'])}"

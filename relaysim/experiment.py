@@ -46,10 +46,28 @@ def t_interval(values, confidence: float = 0.95) -> Interval:
     return Interval(mean, mean - half, mean + half)
 
 
-def map_unordered(fn, items: list, jobs: int = 1, scheduler: str | None = None):
+def _connect(client_class, address, timeout_s: float):
+    """A Dask client connected to ``address`` within ``timeout_s``, or one line saying why not
+    (Dask's own errors run to dozens of lines)."""
+    from relaysim.errors import RelaysimError
+
+    try:
+        return client_class(address, timeout=timeout_s)
+    except (OSError, TimeoutError, ValueError, TypeError) as exc:
+        first = next((line for line in str(exc).splitlines() if line.strip()), type(exc).__name__)
+        raise RelaysimError(
+            f"cannot reach a Dask scheduler at {address!r} within {timeout_s:g} s "
+            f"({type(exc).__name__}: {first[:200]}); check the address or --connect-timeout"
+        ) from None
+
+
+def map_unordered(
+    fn, items: list, jobs: int = 1, scheduler: str | None = None, connect_timeout_s: float = 10.0
+):
     """Yield ``fn(item)`` for every item as runs finish: in this process (``jobs`` 1), on a
     local process pool, or on a Dask distributed cluster (``scheduler`` an address, or "local"
-    for a ``LocalCluster`` of ``jobs`` workers). Results do not depend on which."""
+    for a ``LocalCluster`` of ``jobs`` workers; ``connect_timeout_s`` to reach it). Results do
+    not depend on which."""
     if scheduler is not None:
         try:
             from distributed import Client, LocalCluster, as_completed
@@ -59,7 +77,8 @@ def map_unordered(fn, items: list, jobs: int = 1, scheduler: str | None = None):
             raise RelaysimError("a Dask scheduler needs the dask extra: pip install -e '.[dask]'") from None
         local = scheduler == "local"
         cluster = LocalCluster(n_workers=jobs, threads_per_worker=1, processes=True) if local else None
-        with Client(cluster if cluster is not None else scheduler) as client:
+        client = _connect(Client, cluster if cluster is not None else scheduler, connect_timeout_s)
+        with client:
             futures = [client.submit(fn, item, pure=False) for item in items]
             for future in as_completed(futures):
                 yield future.result()
@@ -109,11 +128,12 @@ def run_comparison(
     jobs: int = 1,
     progress=None,
     scheduler: str | None = None,
+    connect_timeout_s: float = 10.0,
 ) -> None:
     """Run every strategy on every seed into one results folder."""
     check_strategies(strategies)
     work = [(scenario.model_dump_json(), st, seed, str(out_dir)) for seed in seeds for st in strategies]
-    for _ in map_unordered(_run_one, work, jobs, scheduler):
+    for _ in map_unordered(_run_one, work, jobs, scheduler, connect_timeout_s):
         if progress is not None:
             progress()
 
@@ -158,6 +178,31 @@ def compare_table(
     table = paired_table(summary, trace, stored)
     table["strategy"] = table["strategy"].map(dict(zip(stored, strategies, strict=True)))
     return table
+
+
+def compare(
+    scenario: Scenario,
+    strategies: list[str],
+    seeds: list[int],
+    out_dir: str | Path,
+    jobs: int = 1,
+    progress=None,
+    scheduler: str | None = None,
+    connect_timeout_s: float = 10.0,
+) -> tuple[pd.DataFrame, Path]:
+    """A paired comparison, run and tabulated: the table (see :func:`paired_table`) and where
+    it was written (``OUT/compare/<scenario>.parquet``), as `relaysim compare` prints them."""
+    from relaysim.errors import ResultsError
+
+    run_comparison(scenario, strategies, seeds, out_dir, jobs, progress, scheduler, connect_timeout_s)
+    table = compare_table(out_dir, scenario.name, strategies, seeds)
+    path = Path(out_dir) / "compare" / f"{scenario.name}.parquet"
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        table.to_parquet(path, index=False)
+    except OSError as exc:
+        raise ResultsError(f"cannot write {path}: {exc.strerror or exc}") from None
+    return table, path
 
 
 # Sweeps ----------------------------------------------------------------------------------------
@@ -508,6 +553,7 @@ def run_sweep(
     fail_fast: bool = False,
     progress=None,
     scheduler: str | None = None,
+    connect_timeout_s: float = 10.0,
 ) -> dict[str, list]:
     """Run what is not complete yet; returns ids ``{"done": [...], "skipped": [...],
     "failed": [(id, error), ...]}``. ``progress(report, periods)`` is called after each run."""
@@ -515,7 +561,7 @@ def run_sweep(
     report: dict[str, list] = {"done": [], "skipped": [r.run_id for r in runs if r not in todo], "failed": []}
     periods = {r.run_id: Scenario.model_validate_json(r.scenario_json).duration.control_periods for r in todo}
     work = [(r.run_id, r.scenario_json, r.strategy, r.seed, str(out_dir)) for r in todo]
-    results = map_unordered(_sweep_one, work, jobs, scheduler)
+    results = map_unordered(_sweep_one, work, jobs, scheduler, connect_timeout_s)
     try:
         for run_id, error in results:
             (report["failed"] if error else report["done"]).append((run_id, error) if error else run_id)

@@ -214,3 +214,26 @@ def test_strategies_fits_80_columns():
     done = run_cli("strategies", env={**os.environ, "COLUMNS": "80"})
     assert done.returncode == 0 and "capf" in done.stdout
     assert max(len(line) for line in done.stdout.splitlines()) <= 80
+
+
+@pytest.mark.parametrize("address", ["tcp://127.0.0.1:1", "not-a-scheduler::", "inproc://nope"])
+def test_an_unreachable_scheduler_is_one_line_and_quick(tmp_path, tiny_file, address):
+    import time
+
+    started = time.perf_counter()
+    done = run_cli(
+        "compare", str(tiny_file), "--strategies", "fixed,capf", "-r", "1", "--scheduler", address,
+        "--connect-timeout", "1", "--out", str(tmp_path), "-q",
+    )  # fmt: skip
+    assert done.returncode == 1 and done.stderr.strip().count("\n") == 0, done.stderr
+    assert "cannot reach a Dask scheduler" in done.stderr or "scheduler" in done.stderr
+    assert time.perf_counter() - started < 25
+
+
+def test_the_library_writes_the_comparison_table(tiny, tmp_path):
+    from relaysim.experiment import compare
+
+    table, path = compare(tiny, ["fixed", "capf"], [1, 2], tmp_path)
+    assert path == tmp_path / "compare" / "tiny.parquet"
+    pd.testing.assert_frame_equal(pd.read_parquet(path), table)
+    assert table.strategy.tolist() == ["fixed", "capf"]
