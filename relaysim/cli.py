@@ -81,6 +81,13 @@ def _scheduler(executor: str | None, scheduler: str | None) -> str | None:
     return scheduler or ("local" if executor == "dask" else None)
 
 
+def _folder(ctx, param, value: str) -> str:
+    """An output folder option: never empty (that would write into the working folder)."""
+    if not value.strip():
+        raise click.BadParameter("is empty; give a folder, e.g. --out results")
+    return value
+
+
 def _scenario_options(f):
     f = click.option(
         "--set",
@@ -103,6 +110,7 @@ def _scenario_options(f):
     default="results",
     show_default=True,
     metavar="DIR",
+    callback=_folder,
     help="Results folder (a Parquet dataset).",
 )
 @click.option(
@@ -197,7 +205,15 @@ def _print_summary(r, path) -> None:
 )
 @_SCHEDULER
 @_scenario_options
-@click.option("--out", "out_dir", default="results", show_default=True, metavar="DIR", help="Results folder.")
+@click.option(
+    "--out",
+    "out_dir",
+    default="results",
+    show_default=True,
+    metavar="DIR",
+    callback=_folder,
+    help="Results folder.",
+)
 @click.option("--quiet", "-q", is_flag=True, help="No progress bar.")
 def compare(
     scenario,
@@ -281,7 +297,15 @@ def compare(
     help="Parallel runs in local processes (default: all cores).",
 )
 @_SCHEDULER
-@click.option("--out", "out_dir", default="results", show_default=True, metavar="DIR", help="Results folder.")
+@click.option(
+    "--out",
+    "out_dir",
+    default="results",
+    show_default=True,
+    metavar="DIR",
+    callback=_folder,
+    help="Results folder.",
+)
 @click.option("--fail-fast", is_flag=True, help="Stop at the first failing run (default: record it, go on).")
 @click.option(
     "--dry-run", is_flag=True, help="Print the run matrix and what is already complete; run nothing."
@@ -420,7 +444,14 @@ def strategies():
     type=click.IntRange(min=1),
     help="Timed decisions per strategy and n for --complexity (the median is reported).",
 )
-@click.option("--out", "out_dir", default="results", show_default=True, help="Where --complexity writes.")
+@click.option(
+    "--out",
+    "out_dir",
+    default="results",
+    show_default=True,
+    callback=_folder,
+    help="Where --complexity writes.",
+)
 @click.option(
     "--memory",
     "memory_periods",
@@ -551,7 +582,15 @@ def query(results, table, where, group_by, metrics, fmt):
 
 @cli.command()
 @click.argument("results", metavar="RESULTS", default="results")
-@click.option("--out", "out_dir", default="report", show_default=True, metavar="DIR", help="Where to write.")
+@click.option(
+    "--out",
+    "out_dir",
+    default="report",
+    show_default=True,
+    metavar="DIR",
+    callback=_folder,
+    help="Where to write.",
+)
 def report(results, out_dir):
     """Figures (PNG) and an HTML page with the comparison tables, from a results folder."""
     from relaysim.report import build_report
@@ -603,8 +642,18 @@ def schema():
 
 
 def main() -> None:
+    """The console script: every error is one line (click's usage errors too) and a non-zero
+    exit; Ctrl-C exits 130."""
     try:
-        cli.main(prog_name="relaysim")
-    except KeyboardInterrupt:  # pragma: no cover - interactive
+        code = cli.main(prog_name="relaysim", standalone_mode=False)
+    except click.UsageError as exc:
+        where = exc.ctx.command_path if exc.ctx is not None else "relaysim"
+        click.echo(f"error: {exc.format_message()} (see '{where} --help')", err=True)
+        sys.exit(exc.exit_code)
+    except click.ClickException as exc:
+        click.echo(f"error: {exc.format_message()}", err=True)
+        sys.exit(exc.exit_code)
+    except (KeyboardInterrupt, click.exceptions.Abort):
         click.echo("interrupted", err=True)
         sys.exit(130)
+    sys.exit(code if isinstance(code, int) else 0)
