@@ -192,7 +192,9 @@ def test_ctrl_c_exits_130_without_a_traceback(tmp_path, tiny_file):
         (["compare", "{tiny}", "--jobs", "100000"], "--jobs"),
         (["sweep", "{tiny}", "--jobs", "0"], "--jobs"),
         (["compare", "{tiny}", "-r", "100000000"], "--replications"),
-        (["run", "{tiny}", "--out", ""], "the results folder is empty"),
+        (["run", "{tiny}", "--out", ""], "'--out': is empty"),
+        (["sweep", "{tiny}", "--out", " "], "'--out': is empty"),
+        (["report", "results", "--out", ""], "'--out': is empty"),
         (
             ["run", "{tiny}", "--set", "strategy_params.fixed.radius_m=-5"],
             "strategy_params.fixed: strategy 'fixed'",
@@ -207,6 +209,7 @@ def test_ctrl_c_exits_130_without_a_traceback(tmp_path, tiny_file):
 def test_bounds_and_other_strategies_params_are_one_line(tmp_path, tiny_file, args, expected):
     done = run_cli(*[a.replace("{tiny}", str(tiny_file)) for a in args], cwd=tmp_path)
     assert done.returncode in (1, 2) and expected in done.stderr and "Traceback" not in done.stderr
+    assert done.stderr.strip().count("\n") == 0 and done.stderr.startswith("error: ")
     assert not (tmp_path / "trace").exists()  # --out '' wrote nothing into the working folder
 
 
