@@ -143,7 +143,7 @@ def run(scenario, strategy, seed, overrides, out_dir, mode, quiet):
             TextColumn("{task.fields[rate]}"),
             TimeRemainingColumn(),
         )
-        with Progress(*columns, console=err, transient=True) as bar:
+        with Progress(*columns, console=err, transient=True, disable=not err.is_terminal) as bar:
             task = bar.add_task(f"{s.name} / {strategy or s.strategy}", total=total, rate="")
 
             def progress(done: int) -> None:
@@ -260,7 +260,7 @@ def compare(
         TimeRemainingColumn(),
         console=err,
         transient=True,
-        disable=quiet,
+        disable=quiet or not err.is_terminal,
     ) as bar:
         task = bar.add_task("", total=total)
         table, path = compare_runs(
