@@ -24,6 +24,12 @@ class Boom:
     def decide(self, obs):
         if obs.tick == 100: raise RuntimeError("kaput")
         return Decision((1.0, 0.0))
+class Exits:
+    name = "exits"
+    def reset(self, ctx): pass
+    def decide(self, obs):
+        import sys
+        sys.exit(0)
 class Slow:
     name = "slow"
     def reset(self, ctx): pass
@@ -93,7 +99,9 @@ def boom(tmp_path, monkeypatch):
     """The BOOM plugins, installed (sweep files name strategies by registered name only)."""
     from relaysim import registry
 
-    register_plugins(tmp_path, "boom_plugin", BOOM, {"boom": "Boom", "slow": "Slow"}, monkeypatch)
+    register_plugins(
+        tmp_path, "boom_plugin", BOOM, {"boom": "Boom", "slow": "Slow", "exits": "Exits"}, monkeypatch
+    )
     yield
     monkeypatch.undo()
     registry.refresh()
@@ -192,3 +200,18 @@ def test_bad_sweep_files_are_one_line(tmp_path):
     (tmp_path / "base.yaml").write_text(yaml.safe_dump(TINY))
     r = invoke(tmp_path / "z.yaml")
     assert r.exit_code == 1 and "same length" in r.output
+
+
+@pytest.mark.parametrize("jobs", ["1", "2"])
+def test_a_plugin_that_exits_fails_its_runs_and_the_sweep_goes_on(tmp_path, boom, jobs):
+    (tmp_path / "base.yaml").write_text(yaml.safe_dump(TINY))
+    doc = {
+        "base": "base.yaml",
+        "strategies": ["exits", "fixed"],
+        "replications": 3,
+        "set": ["duration.control_periods=300"],
+    }
+    (tmp_path / "s.yaml").write_text(yaml.safe_dump(doc))
+    r = invoke(tmp_path / "s.yaml", "--out", tmp_path / "o", "-q", "--jobs", jobs)
+    assert r.exit_code == 1 and "done 3, skipped 0 (complete), failed 3" in r.output
+    assert r.output.count("failed at control period 0: SystemExit: 0") == 3
