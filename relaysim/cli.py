@@ -641,9 +641,16 @@ def schema():
     click.echo(json.dumps(Scenario.model_json_schema(), indent=2))
 
 
+def _warning_line(message, category, filename, lineno, file=None, line=None) -> None:
+    click.echo(f"warning: {message}", err=True)
+
+
 def main() -> None:
     """The console script: every error is one line (click's usage errors too) and a non-zero
-    exit; Ctrl-C exits 130."""
+    exit; Ctrl-C exits 130; a warning (a skipped unreadable file) is one ``warning:`` line."""
+    import warnings
+
+    warnings.showwarning = _warning_line
     try:
         code = cli.main(prog_name="relaysim", standalone_mode=False)
     except click.UsageError as exc:

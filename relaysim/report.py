@@ -9,8 +9,11 @@ weights). matplotlib is an optional extra (``pip install -e '.[report]'``).
 
 from __future__ import annotations
 
+import contextlib
 import html
 import json
+import os
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -18,7 +21,8 @@ import pandas as pd
 
 from relaysim.errors import RelaysimError, ResultsError
 from relaysim.experiment import paired_table
-from relaysim.results import load_results
+from relaysim.recorder import TABLES
+from relaysim.results import ResultsWarning, load_results
 
 
 def _pyplot():
@@ -47,20 +51,60 @@ def dominant_cycle_s(t_s: np.ndarray, values: np.ndarray) -> float:
     return 1.0 / freqs[int(np.argmax(power[1:]) + 1)]
 
 
+def _report_folder(results: str | Path, out_dir: str | Path) -> Path:
+    """``out_dir`` checked before any work: a name, not a file, not inside the results' tables
+    (where the figures would be read back as data)."""
+    if not str(out_dir).strip():
+        raise ResultsError("the report folder is empty (--out ''); give a folder, e.g. --out report")
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise ResultsError(f"--out {out} is a file, not a folder; give a folder for the report")
+    try:
+        inside = out.resolve()
+        tables = {t: (Path(results) / t).resolve() for t in (*TABLES, "runs")}
+    except (OSError, RuntimeError):  # a symlink loop: mkdir below says what is wrong
+        tables = {}
+    for table, folder in tables.items():
+        if inside.is_relative_to(folder):
+            raise ResultsError(
+                f"--out {out} is inside {table}/ of the results folder, where figures would be read as "
+                "data; write the report elsewhere"
+            )
+    return out
+
+
+@contextlib.contextmanager
+def _writing(out: Path):
+    """An OSError while writing (a read-only folder, a full disk) is one line."""
+    try:
+        yield
+    except OSError as exc:
+        raise ResultsError(f"cannot write the report to {out}: {exc.strerror or exc}") from None
+
+
 def build_report(results: str | Path, out_dir: str | Path) -> Path:
     """Write the figures and ``index.html`` into ``out_dir``; returns the HTML path."""
     plt = _pyplot()
+    out = _report_folder(results, out_dir)
     r = load_results(results)
     if r.trace.empty or r.summary.empty:
         raise ResultsError(f"{results}: no complete runs to report on")
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    with _writing(out):
+        out.mkdir(parents=True, exist_ok=True)
+        probe = out / f".relaysim-write-test-{os.getpid()}"  # fail before drawing, not after
+        probe.write_bytes(b"")
+        probe.unlink()
     trace = r.trace.sort_values(["scenario", "strategy", "seed", "tick"])
-    strategies = list(dict.fromkeys(r.summary.sort_values("strategy").strategy))
+    # Only scenarios with both a summary and a trace can be drawn (a foreign or skipped file
+    # can leave one without the other).
+    scenarios = sorted(set(r.summary.scenario) & set(trace.scenario))
+    if not scenarios:
+        raise ResultsError(f"{results}: no scenario has both a summary and a trace to report on")
+    summary = r.summary[r.summary.scenario.isin(scenarios)]
+    strategies = list(dict.fromkeys(summary.sort_values("strategy").strategy))
     if "fixed" in strategies:
         strategies.remove("fixed")
         strategies.insert(0, "fixed")
-    scenarios = sorted(r.summary.scenario.unique())
     main = scenarios[0]
     seed = int(trace[trace.scenario == main].seed.min())
     one = trace[(trace.scenario == main) & (trace.seed == seed)]
@@ -68,8 +112,11 @@ def build_report(results: str | Path, out_dir: str | Path) -> Path:
 
     def save(fig, name, caption):
         fig.tight_layout()
-        fig.savefig(out / name, dpi=110)
-        plt.close(fig)
+        try:
+            with _writing(out):
+                fig.savefig(out / name, dpi=110)
+        finally:
+            plt.close(fig)
         figures.append((name, caption))
 
     # Fig. 10: trajectories in top view, with the mission-UAV paths from the stored scenario.
@@ -107,7 +154,7 @@ def build_report(results: str | Path, out_dir: str | Path) -> Path:
         scenario: paired_table(
             s, trace[trace.scenario == scenario], [x for x in strategies if x in set(s.strategy)]
         )
-        for scenario, s in r.summary.groupby("scenario")
+        for scenario, s in summary.groupby("scenario")
     }
     t = tables[main]
     fig, ax = plt.subplots(figsize=(6, 4))
@@ -156,7 +203,7 @@ def build_report(results: str | Path, out_dir: str | Path) -> Path:
     )
 
     # Fig. 14: mean throughput per scenario (e.g. different weights).
-    table = r.summary.groupby(["scenario", "strategy"]).mean_throughput_bps.mean().unstack("strategy")
+    table = summary.groupby(["scenario", "strategy"]).mean_throughput_bps.mean().unstack("strategy")
     fig, ax = plt.subplots(figsize=(7, 4))
     table.reindex(columns=[s for s in strategies if s in table.columns]).plot.bar(ax=ax, rot=0)
     ax.set(ylabel="mean throughput (bit/s)", title="mean throughput per scenario (cf. Fig. 14)")
@@ -168,25 +215,35 @@ def build_report(results: str | Path, out_dir: str | Path) -> Path:
 
     comparison = _comparison(tables)
     page = out / "index.html"
-    page.write_text(_html(results, figures, comparison, cycles))
+    with _writing(out):
+        page.write_text(_html(results, figures, comparison, cycles))
     return page
 
 
 def _mission_paths(results, scenario: str) -> dict[str, np.ndarray]:
+    """The mission-UAV paths of the first stored scenario file of ``scenario`` that can be read
+    (they only decorate the trajectory figure: one that cannot is skipped with a warning)."""
     from relaysim.engine.world import build_paths
-    from relaysim.scenario import Scenario
+    from relaysim.loading import scenario_from_dict
 
-    found = sorted(Path(results).glob(f"runs/scenario={scenario}/strategy=*/seed=*/scenario.json"))
-    if not found:
-        return {}
-    doc = json.loads(found[0].read_text())
-    doc.pop("derived", None)
-    s = Scenario.model_validate(doc)
-    out = {}
-    for uav, path in zip(s.mission_uavs, build_paths(s)[1:], strict=True):
-        t = np.linspace(0, path.loop_period_s, 400)
-        out[uav.id] = path.positions(t)
-    return out
+    for found in sorted(Path(results).glob(f"runs/scenario={scenario}/strategy=*/seed=*/scenario.json")):
+        try:
+            doc = json.loads(found.read_text())
+            if not isinstance(doc, dict):
+                raise ValueError(f"not a JSON object but {type(doc).__name__}")
+            doc.pop("derived", None)
+            s = scenario_from_dict(doc, str(found))
+            paths = build_paths(s)[1:]
+        except (OSError, ValueError, RecursionError, RelaysimError) as exc:  # ScenarioError is a ValueError
+            reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc).splitlines()[0]
+            warnings.warn(f"skipped {found}: {reason}", ResultsWarning, stacklevel=3)
+            continue
+        out = {}
+        for uav, path in zip(s.mission_uavs, paths, strict=True):
+            t = np.linspace(0, path.loop_period_s, 400)
+            out[uav.id] = path.positions(t)
+        return out
+    return {}
 
 
 def _comparison(tables: dict[str, pd.DataFrame]) -> pd.DataFrame:

@@ -3,22 +3,67 @@
 The folder is a plain Hive-partitioned Parquet dataset (see :mod:`relaysim.recorder`); this
 module only saves typing. pandas (``pd.read_parquet("results/trace")``), pyarrow and DuckDB
 (``read_parquet('results/trace/**/*.parquet', hive_partitioning = true)``) read it directly.
+
+A results folder is shared and long-lived, so reading it does not trust it: whatever cannot be
+read (a file that is not Parquet or not relaysim's, one whose columns conflict with the others, a
+folder that is not ``scenario=S/strategy=X/seed=N``, a corrupt run manifest) is skipped with a
+:class:`ResultsWarning` that names it, and the rest is read.
 """
 
 from __future__ import annotations
 
+import ast
 import json
+import re
+import sys
+import warnings
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import pandas as pd
 import pyarrow as pa
 import pyarrow.dataset as ds
+import pyarrow.fs as pafs
+import pyarrow.parquet as pq
 
 from relaysim.errors import ResultsError
-from relaysim.recorder import TABLES
+from relaysim.recorder import TABLES, run_status_at
 
 PARTITIONS = ["scenario", "strategy", "seed"]
+#: The partition columns' types, fixed rather than inferred so that a stray ``seed=abc`` folder
+#: cannot turn every seed into a string.
+PARTITION_SCHEMA = pa.schema([("scenario", pa.string()), ("strategy", pa.string()), ("seed", pa.int64())])
+_HIVE = ds.partitioning(PARTITION_SCHEMA, flavor="hive")
+#: What relaysim writes as scenario and strategy partition values (see ``partition_value``).
+_NAME = re.compile(r"[A-Za-z0-9_.-]+")
+_INT64 = (-(2**63), 2**63 - 1)
+STATUSES = ("running", "complete", "failed")
+#: A manifest is a few kB; reading a huge file into memory just to reject it is not worth it.
+MAX_MANIFEST_BYTES = 16 * 2**20
+
+
+class ResultsWarning(UserWarning):
+    """Part of a results folder could not be read and was skipped, or is not a complete run."""
+
+
+def _warn(message: str) -> None:
+    # Point the warning at the code that asked relaysim to read, not at relaysim's insides.
+    level, frame = 2, sys._getframe(1)
+    while frame is not None and frame.f_globals.get("__name__", "").split(".")[0] == "relaysim":
+        level, frame = level + 1, frame.f_back  # type: ignore[assignment]
+    warnings.warn(message, ResultsWarning, stacklevel=level)
+
+
+def _first_line(exc: BaseException) -> str:
+    """pyarrow's messages run to many lines (whole schemas); the first one says what is wrong."""
+    text = str(exc).strip()
+    return text.splitlines()[0] if text else type(exc).__name__
+
+
+def _short(text: str, limit: int = 60) -> str:
+    return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
 @dataclass(frozen=True)
@@ -32,33 +77,148 @@ class Results:
     runs: pd.DataFrame  # one row per run manifest: status, error, provenance
 
 
+# Finding what can be read ------------------------------------------------------------------------
+
+
+def _hidden(path: Path) -> bool:
+    # pyarrow's own convention: '.tmp' files, '_SUCCESS' markers and such are not data.
+    return path.name.startswith((".", "_"))
+
+
+def _partition_problem(key: str, value: str) -> str | None:
+    if key == "seed":
+        if not value.isascii() or not value.isdigit():
+            return f"seed '{_short(value, 30)}' is not a whole number"
+        if int(value) > _INT64[1]:
+            return f"seed {_short(value, 30)} does not fit in 64 bits"
+        return None
+    if not _NAME.fullmatch(value):
+        return f"'{_short(value, 30)}' is not a {key} name (letters, digits, '_', '.', '-')"
+    return None
+
+
+def _is_dir(path: Path) -> bool:
+    try:
+        return path.is_dir()
+    except OSError:  # a folder that can be listed but not searched: its entries cannot be read
+        return False
+
+
+def _entries(folder: Path) -> list[Path]:
+    try:
+        return sorted(p for p in folder.iterdir() if not _hidden(p))
+    except OSError as exc:
+        _warn(f"skipped {folder}: cannot list it ({exc.strerror or exc})")
+        return []
+
+
+def _partition_dirs(folder: Path, depth: int = 0) -> Iterator[Path]:
+    """The ``scenario=S/strategy=X/seed=N`` folders below ``folder``; every other entry on the
+    way is skipped with a warning. Bounded depth: a symlink loop cannot make it recurse."""
+    expected = PARTITIONS[depth]
+    for entry in _entries(folder):
+        key, sep, value = entry.name.partition("=")
+        if not _is_dir(entry):
+            problem: str | None = f"a file where a {expected}=... folder belongs"
+        elif key != expected or not sep:
+            problem = f"not a {expected}=... folder (results are scenario=S/strategy=X/seed=N)"
+        else:
+            problem = _partition_problem(key, value)
+        if problem:
+            _warn(f"skipped {entry}: {problem}")
+        elif depth == len(PARTITIONS) - 1:
+            yield entry
+        else:
+            yield from _partition_dirs(entry, depth + 1)
+
+
+def _parquet_files(folder: Path) -> list[Path]:
+    files = []
+    for leaf in _partition_dirs(folder):
+        for entry in _entries(leaf):
+            if _is_dir(entry) or entry.suffix != ".parquet":
+                _warn(f"skipped {entry}: not a Parquet file (part-N.parquet)")
+            else:
+                files.append(entry)
+    return files
+
+
+def _conflict(schema: pa.Schema, file_schema: pa.Schema) -> str:
+    for field in file_schema:
+        i = schema.get_field_index(field.name)
+        if i >= 0 and not pa.types.is_null(field.type) and schema.field(i).type != field.type:
+            return (
+                f"its column '{field.name}' is {field.type} where the other files have {schema.field(i).type}"
+            )
+    return "its columns do not match the other files'"
+
+
+def open_table(path: str | Path, table: str) -> ds.Dataset:
+    """The readable Parquet files of one table as a pyarrow dataset, with the union of their
+    columns (strategies record different ``info_*`` columns) and the partition columns.
+
+    Files that cannot be read, that lie outside ``scenario=S/strategy=X/seed=N`` folders, or
+    whose columns conflict with the others' types are skipped with a :class:`ResultsWarning`.
+    """
+    folder = Path(path) / table
+    schemas = {}
+    for f in _parquet_files(folder) if _is_dir(folder) else []:
+        try:
+            schemas[f] = pq.read_schema(f)
+        except (OSError, pa.ArrowException) as exc:
+            _warn(f"skipped {f}: not a readable Parquet file ({_first_line(exc)})")
+    # relaysim's own files first, so that a foreign file cannot decide the columns' types.
+    ordered = sorted(schemas, key=lambda f: b"relaysim" not in (schemas[f].metadata or {}))
+    schema, kept = pa.schema([]), []
+    for f in ordered:
+        file_schema = schemas[f].remove_metadata()
+        own = [name for name in PARTITIONS if name in file_schema.names]
+        if own:
+            _warn(f"skipped {f}: it has its own '{own[0]}' column (its {own[0]}= folder gives it)")
+            continue
+        try:
+            schema = pa.unify_schemas([schema, file_schema])
+        except (pa.ArrowException, TypeError, ValueError):
+            _warn(f"skipped {f}: {_conflict(schema, file_schema)}")
+            continue
+        kept.append(f)
+    schema = pa.unify_schemas([schema, PARTITION_SCHEMA])
+    return ds.dataset(
+        [str(f) for f in sorted(kept)],
+        schema=schema,
+        format="parquet",
+        partitioning=_HIVE,
+        partition_base_dir=str(folder),
+    )
+
+
+def _to_pandas(dataset: ds.Dataset, where: Path, filter=None, columns=None) -> pd.DataFrame:
+    try:
+        return dataset.to_table(filter=filter, columns=columns).to_pandas()
+    except (OSError, ValueError, TypeError, pa.ArrowException) as exc:
+        raise ResultsError(f"{where}: cannot read: {_first_line(exc)}") from None
+
+
 def read_table(path: str | Path, table: str, filter=None, columns: list[str] | None = None) -> pd.DataFrame:
     """One table of a results folder as a DataFrame (empty if the folder has none of it).
 
     ``filter`` is a pyarrow dataset expression, pushed down to the partitions, e.g.
-    ``pyarrow.dataset.field("strategy") == "capf"``.
+    ``pyarrow.dataset.field("strategy") == "capf"``. What cannot be read is skipped with a
+    :class:`ResultsWarning` (see :func:`open_table`).
     """
     folder = Path(path) / table
     if not folder.is_dir():
         return pd.DataFrame()
-    dataset = ds.dataset(folder, format="parquet", partitioning="hive")
-    # Strategies record different info columns: read with the union of every file's columns
-    # (a plain dataset would take the first file's and drop the others').
-    schema = pa.unify_schemas([dataset.schema, *(f.physical_schema for f in dataset.get_fragments())])
-    dataset = ds.dataset(folder, schema=schema, format="parquet", partitioning="hive")
-    return dataset.to_table(filter=filter, columns=columns).to_pandas()
+    return _to_pandas(open_table(path, table), folder, filter, columns)
 
 
 def load_results(path: str | Path = "results", filter=None) -> Results:
     """All tables of the results folder at ``path``. Raises :class:`ResultsError` if there are
-    none."""
+    none; skips what cannot be read with a :class:`ResultsWarning`."""
     root = Path(path)
     if not root.is_dir() or not any((root / t).is_dir() for t in TABLES):
         raise ResultsError(f"{root}: not a relaysim results folder (no {', '.join(TABLES)} tables)")
-    try:
-        tables = {t: read_table(root, t, filter) for t in TABLES}
-    except (OSError, ValueError) as exc:
-        raise ResultsError(f"{root}: cannot read results: {exc}") from None
+    tables = {t: read_table(root, t, filter) for t in TABLES}
     links, names = tables["links"], tables["link_summary"]
     if not links.empty and not names.empty:
         keys = [*PARTITIONS, "link"]
@@ -66,73 +226,266 @@ def load_results(path: str | Path = "results", filter=None) -> Results:
     return Results(**tables, runs=read_manifests(root))
 
 
-def read_manifests(path: str | Path) -> pd.DataFrame:
-    """One row per run manifest (status ``running``, ``complete`` or ``failed``)."""
-    rows = []
-    for manifest in sorted(Path(path).glob("runs/scenario=*/strategy=*/seed=*/manifest.json")):
-        doc = json.loads(manifest.read_text())
-        part = dict(kv.split("=", 1) for kv in doc["partition"].split("/"))
-        rows.append(
-            {
-                **part,
-                "seed": int(part["seed"]),
-                "status": doc["status"],
-                "error": doc.get("error"),
-                "scenario_hash": doc.get("scenario_hash"),
-                "strategy_distribution": doc.get("strategy_distribution"),
-                "strategy_version": doc.get("strategy_version"),
-            }
-        )
-    return pd.DataFrame(rows)
+_RUN_COLUMNS = [
+    *PARTITIONS,
+    "status",
+    "error",
+    "scenario_hash",
+    "strategy_distribution",
+    "strategy_version",
+]
 
+
+def _manifest(path: Path) -> dict[str, Any] | str:
+    """The manifest at ``path``, or what is wrong with it."""
+    try:
+        with open(path, "rb") as f:
+            text = f.read(MAX_MANIFEST_BYTES + 1)
+        if len(text) > MAX_MANIFEST_BYTES:
+            return f"larger than {MAX_MANIFEST_BYTES // 2**20} MiB, so not a manifest"
+        doc = json.loads(text)
+    except IsADirectoryError:
+        return "it is a folder, not a file"
+    except OSError as exc:
+        return f"cannot read it ({exc.strerror or exc})"
+    except (ValueError, RecursionError) as exc:  # UnicodeDecodeError is a ValueError
+        return f"not valid JSON ({_first_line(exc)})"
+    if not isinstance(doc, dict):
+        return f"not a JSON object but {type(doc).__name__}"
+    status = doc.get("status")
+    if status not in STATUSES:
+        return (
+            "it has no 'status'"
+            if status is None
+            else f"its status {_short(repr(status), 30)} is not one of {', '.join(STATUSES)}"
+        )
+    return doc
+
+
+def read_manifests(path: str | Path) -> pd.DataFrame:
+    """One row per run manifest (status ``running``, ``complete`` or ``failed``); manifests that
+    cannot be read are skipped with a :class:`ResultsWarning`. The partition is taken from the
+    manifest's folder, which is where its files are."""
+    rows = []
+    runs = Path(path) / "runs"
+    for folder in _partition_dirs(runs) if runs.is_dir() else ():
+        manifest = folder / "manifest.json"
+        try:
+            if not manifest.exists() and not manifest.is_symlink():
+                continue
+        except OSError:
+            pass  # cannot even stat it: _manifest() says why
+        doc = _manifest(manifest)
+        if isinstance(doc, str):
+            _warn(f"skipped run manifest {manifest}: {doc}")
+            continue
+        part = dict(p.name.split("=", 1) for p in (folder.parent.parent, folder.parent, folder))
+        rows.append({**part, "seed": int(part["seed"]), **{k: doc.get(k) for k in _RUN_COLUMNS[3:]}})
+    return pd.DataFrame(rows, columns=_RUN_COLUMNS)
+
+
+# --where -----------------------------------------------------------------------------------------
 
 _OPS = {"Eq": "__eq__", "NotEq": "__ne__", "Lt": "__lt__", "LtE": "__le__", "Gt": "__gt__", "GtE": "__ge__"}
+#: pyarrow crashes (segfaults) evaluating filters of some ten thousand comparisons; a filter typed
+#: on a command line has a few.
+MAX_COMPARISONS = 1000
+_HOLDS = {
+    "integer": "integers; compare it with a number",
+    "number": "numbers; compare it with a number",
+    "text": "text; compare it with a string in quotes",
+    "bool": "True/False; compare it with True or False",
+}
+_ACCEPTS = {"integer": {"integer", "number"}, "number": {"integer", "number"}, "text": {"text"}}
 
 
-def parse_where(text: str):
+def _column_kind(t: pa.DataType) -> str | None:
+    if pa.types.is_dictionary(t):
+        return _column_kind(t.value_type)
+    if pa.types.is_boolean(t):
+        return "bool"
+    if pa.types.is_integer(t):
+        return "integer"
+    if pa.types.is_floating(t) or pa.types.is_decimal(t):
+        return "number"
+    if pa.types.is_string(t) or pa.types.is_large_string(t):
+        return "text"
+    return None  # other types (none in relaysim's tables): pyarrow decides
+
+
+def _value_kind(value: object) -> str | None:
+    if isinstance(value, bool):
+        return "bool"
+    if isinstance(value, int):
+        return "integer"
+    if isinstance(value, float):
+        return "number"
+    if isinstance(value, str):
+        return "text"
+    return None
+
+
+def parse_where(text: str, schema: pa.Schema | None = None, table: str = "the table"):
     """A pyarrow dataset filter from a small Python-like expression, e.g.
     ``strategy == 'capf' and seed in [1, 2] and time_s >= 100``. Names are columns (partition
-    columns included, so filters on them prune whole folders); values are literals."""
-    import ast
+    columns included, so filters on them prune whole folders); values are literals.
 
-    import pyarrow.dataset as pds
+    With the table's ``schema``, every column must exist and be compared with a value of its
+    kind (numbers with numbers, text with strings). Every mistake is one-line ResultsError."""
+    shown = _short(text)
+
+    def check(column: str, value: object, node: ast.expr) -> None:
+        kind = _value_kind(value)
+        if kind is None:
+            raise ResultsError(
+                f"--where: compare '{column}' with a number or a string in quotes, "
+                f"not {_short(ast.unparse(node), 40)}"
+            )
+        if isinstance(value, int) and not _INT64[0] <= value <= _INT64[1]:
+            raise ResultsError(
+                f"--where: the integer {_short(str(value), 30)} is too large (integers must fit in "
+                "64 bits; write e.g. 1e30 for a floating-point number)"
+            )
+        if schema is None or column not in schema.names:
+            return
+        held = _column_kind(schema.field(column).type)
+        if held is not None and kind not in _ACCEPTS.get(held, {held}):
+            raise ResultsError(
+                f"--where: column '{column}' holds {_HOLDS[held]}, not {_short(repr(value), 30)}"
+            )
+
+    def literal(column: str, node: ast.expr) -> object:
+        if isinstance(node, ast.Name):
+            raise ResultsError(
+                f"--where: {_short(node.id, 30)} is not a value; put text in quotes "
+                f"({column} == '{_short(node.id, 30)}')"
+            )
+        try:
+            return ast.literal_eval(node)
+        except ValueError:
+            raise ResultsError(
+                f"--where: compare '{column}' with a number or a string in quotes, "
+                f"not {_short(ast.unparse(node), 40)}"
+            ) from None
+
+    def comparison(node: ast.Compare):
+        left, op, right = node.left, node.ops[0], node.comparators[0]
+        if not isinstance(left, ast.Name):
+            raise ResultsError(f"--where: the left side of a comparison must be a column name: {shown!r}")
+        column = left.id
+        if schema is not None and column not in schema.names:
+            raise ResultsError(
+                f"--where: no column '{column}' in {table}; columns: {', '.join(schema.names)}"
+            )
+        field = ds.field(column)
+        value = literal(column, right)
+        if isinstance(op, (ast.In, ast.NotIn)):
+            if not isinstance(value, (list, tuple, set)):
+                raise ResultsError(
+                    f"--where: 'in' needs a list in brackets, e.g. {column} in [1, 2], "
+                    f"not {_short(repr(value), 30)}"
+                )
+            for v in value:
+                check(column, v, ast.Constant(v))
+            # An empty list matches nothing; pyarrow cannot type an empty value set.
+            expr = field.isin(list(value)) if value else ds.scalar(False)
+            return ~expr if isinstance(op, ast.NotIn) else expr
+        name = type(op).__name__
+        if name not in _OPS:
+            raise ResultsError(f"--where: unsupported comparison {name} in {shown!r}")
+        check(column, value, right)
+        return getattr(field, _OPS[name])(value)
 
     def build(node):
+        # A run of 'not's is collapsed here, not recursed into: a few thousand of them parse
+        # fine but would overflow the recursion limit (and pyarrow's stack).
+        negate = False
+        while isinstance(node, ast.UnaryOp) and isinstance(node.op, ast.Not):
+            negate, node = not negate, node.operand
         if isinstance(node, ast.BoolOp):
             parts = [build(v) for v in node.values]
+            # Joined as a balanced tree: depth log2(n), not n.
+            while len(parts) > 1:
+                pairs = [parts[i : i + 2] for i in range(0, len(parts), 2)]
+                parts = [
+                    p[0] if len(p) == 1 else (p[0] & p[1]) if isinstance(node.op, ast.And) else (p[0] | p[1])
+                    for p in pairs
+                ]
             out = parts[0]
-            for p in parts[1:]:
-                out = (out & p) if isinstance(node.op, ast.And) else (out | p)
-            return out
-        if isinstance(node, ast.UnaryOp) and isinstance(node.op, ast.Not):
-            return ~build(node.operand)
-        if isinstance(node, ast.Compare) and len(node.ops) == 1:
-            left, op, right = node.left, node.ops[0], node.comparators[0]
-            if not isinstance(left, ast.Name):
-                raise ResultsError(f"--where: the left side of a comparison must be a column name: {text!r}")
-            field = pds.field(left.id)
-            value = ast.literal_eval(right)
-            if isinstance(op, (ast.In, ast.NotIn)):
-                expr = field.isin(list(value))
-                return ~expr if isinstance(op, ast.NotIn) else expr
-            name = type(op).__name__
-            if name not in _OPS:
-                raise ResultsError(f"--where: unsupported comparison {name} in {text!r}")
-            return getattr(field, _OPS[name])(value)
-        raise ResultsError(
-            f"--where: cannot read {ast.unparse(node)!r}; use comparisons joined by and/or/not"
-        )
+        elif isinstance(node, ast.Compare) and len(node.ops) == 1:
+            out = comparison(node)
+        else:
+            raise ResultsError(
+                f"--where: cannot read {_short(ast.unparse(node))!r}; use comparisons joined by and/or/not"
+            )
+        return ~out if negate else out
 
+    too_deep = ResultsError(f"--where: {shown!r} is nested too deeply; simplify it")
     try:
         tree = ast.parse(text, mode="eval")
+    except (SyntaxError, ValueError) as exc:  # ValueError: a NUL character
+        message = exc.msg if isinstance(exc, SyntaxError) else str(exc)
+        raise ResultsError(f"--where: {shown!r} is not a valid expression ({message})") from None
+    except (RecursionError, MemoryError):
+        raise too_deep from None
+    comparisons = sum(isinstance(n, ast.Compare) for n in ast.walk(tree))
+    if comparisons > MAX_COMPARISONS:
+        raise ResultsError(
+            f"--where: {comparisons:,} comparisons is too many (at most {MAX_COMPARISONS:,}); "
+            "use 'column in [...]' for many values"
+        )
+    try:
         return build(tree.body)
-    except ResultsError:
-        raise
-    except (SyntaxError, ValueError) as exc:
-        raise ResultsError(f"--where: {text!r} is not a valid expression ({exc})") from None
+    except RecursionError:
+        raise too_deep from None
+    except (pa.ArrowException, TypeError, ValueError, OverflowError) as exc:
+        raise ResultsError(f"--where: cannot use {shown!r}: {_first_line(exc)}") from None
 
+
+# query -------------------------------------------------------------------------------------------
 
 AGGREGATES = ("mean", "min", "max", "sum", "count", "std", "median")
+#: Aggregates that need numbers; count, min and max work on text too.
+NUMERIC_AGGREGATES = ("mean", "sum", "std", "median")
+_NOT_COMPLETE = {
+    "running": "running or killed",
+    "failed": "failed",
+    "partial": "its files differ from its manifest",
+    "missing": "no readable manifest",
+}
+
+
+def _partition_of(path: str, base: Path) -> str:
+    return Path(path).parent.relative_to(base).as_posix()
+
+
+def _incomplete_runs(root: Path, table: str, dataset: ds.Dataset, condition=None) -> dict[str, str]:
+    """The runs a query of ``table`` (``dataset``, with ``condition``) covers that are not
+    complete: partition -> ``running``, ``failed``, ``partial`` or ``missing`` (see
+    ``run_status_at``). Both the runs with files in the table and those with only a manifest
+    (a failed run has no summary) count, as far as ``condition`` prunes partitions."""
+    parts = {_partition_of(f.path, root / table) for f in dataset.get_fragments(condition)}
+    runs = root / "runs"
+    listed = [d.relative_to(runs).as_posix() for d in _partition_dirs(runs)] if runs.is_dir() else []
+    if listed:
+        # A dataset of the manifests' partitions that is never read (the paths need not be
+        # files): pyarrow prunes it with the partition part of condition, as it does a table.
+        values = [dict(kv.split("=", 1) for kv in part.split("/")) for part in listed]
+        pruned = ds.FileSystemDataset.from_paths(
+            listed,
+            schema=dataset.schema,
+            format=ds.ParquetFileFormat(),
+            filesystem=pafs.LocalFileSystem(),
+            partitions=[
+                (ds.field("scenario") == v["scenario"])
+                & (ds.field("strategy") == v["strategy"])
+                & (ds.field("seed") == int(v["seed"]))
+                for v in values
+            ],
+        )
+        parts |= {f.path for f in pruned.get_fragments(condition)}
+    status = {part: run_status_at(root, part) for part in sorted(parts)}
+    return {part: s for part, s in status.items() if s != "complete"}
 
 
 def query(
@@ -144,19 +497,25 @@ def query(
 ) -> pd.DataFrame:
     """Rows of a results table, filtered (pushed down to the partitions), optionally grouped.
 
-    ``metrics`` are ``column`` (mean) or ``agg(column)`` with agg one of ``AGGREGATES``."""
-    import re
-
+    ``metrics`` are ``column`` (mean) or ``agg(column)`` with agg one of ``AGGREGATES``. Runs
+    in the query that are not complete are named in a :class:`ResultsWarning`."""
     if table not in TABLES:
         raise ResultsError(f"unknown table '{table}'; tables: {', '.join(TABLES)}")
     root = Path(path)
     if not (root / table).is_dir():
         raise ResultsError(f"{root}: no '{table}' table (is this a relaysim results folder?)")
-    condition = parse_where(where) if where else None
-    try:
-        df = read_table(root, table, filter=condition)
-    except (OSError, ValueError) as exc:
-        raise ResultsError(f"{root}: cannot read {table}: {exc}") from None
+    dataset = open_table(root, table)
+    condition = parse_where(where, dataset.schema, table) if where else None
+    df = _to_pandas(dataset, root / table, condition)
+    unfinished = _incomplete_runs(root, table, dataset, condition)
+    if unfinished:
+        listed = [f"{part} ({_NOT_COMPLETE.get(s, s)})" for part, s in unfinished.items()]
+        more = f", and {len(listed) - 10} more" if len(listed) > 10 else ""
+        runs = "1 run is" if len(listed) == 1 else f"{len(listed)} runs are"
+        _warn(
+            f"{runs} not complete in {root} (their rows may be missing or partial): "
+            f"{', '.join(listed[:10])}{more}"
+        )
     for col in group_by or []:
         if col not in df.columns:
             raise ResultsError(f"--group-by: no column '{col}' in {table}; columns: {', '.join(df.columns)}")
@@ -170,7 +529,16 @@ def query(
             raise ResultsError(f"--metrics: unknown aggregate '{agg}'; use one of {', '.join(AGGREGATES)}")
         if col not in df.columns:
             raise ResultsError(f"--metrics: no column '{col}' in {table}; columns: {', '.join(df.columns)}")
+        if agg in NUMERIC_AGGREGATES and not pd.api.types.is_numeric_dtype(df[col]):
+            held = "text" if pd.api.types.is_string_dtype(df[col]) else f"{df[col].dtype} values"
+            raise ResultsError(
+                f"--metrics: column '{col}' holds {held}, not numbers; {agg} needs a numeric column "
+                "(count, min and max work on any)"
+            )
         named[f"{agg}_{col}"] = (col, agg)
-    if group_by:
-        return df.groupby(group_by, as_index=False).agg(**named)
-    return pd.DataFrame({k: [df[c].agg(a)] for k, (c, a) in named.items()})
+    try:
+        if group_by:
+            return df.groupby(group_by, as_index=False).agg(**named)
+        return pd.DataFrame({k: [df[c].agg(a)] for k, (c, a) in named.items()})
+    except (TypeError, ValueError) as exc:  # e.g. min of a column mixing numbers and text
+        raise ResultsError(f"--metrics: cannot compute {', '.join(metrics)}: {_first_line(exc)}") from None
