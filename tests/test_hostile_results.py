@@ -144,7 +144,8 @@ def test_the_cli_prints_the_warning_and_no_traceback(results):
     write_foreign(results / "trace/scenario=a/strategy=b/seed=1/part-x.parquet", pa.table({"tick": ["x"]}))
     done = run_cli("query", str(results), "--table", "trace", "--format", "csv")
     assert done.returncode == 0, done.stderr
-    assert "ResultsWarning: skipped" in done.stderr and "part-x.parquet" in done.stderr
+    assert done.stderr.startswith("warning: skipped") and "part-x.parquet" in done.stderr
+    assert done.stderr.strip().count("\n") == 0  # one line per warning
     assert "Traceback" not in done.stderr and len(done.stdout.splitlines()) == 1 + 3 * 200
 
 
