@@ -12,12 +12,12 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-from typing import Annotated, Any, Literal
+from typing import TYPE_CHECKING, Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from relaysim.kinematics import turn_rate_from_bank
-from relaysim.rates import RateTable
+if TYPE_CHECKING:
+    from relaysim.rates import RateTable
 
 #: Bounds that keep a run's clock (integer microseconds, int64) and memory sane.
 MAX_PERIOD_S = 3600.0
@@ -104,6 +104,8 @@ class Relay(_Model):
         """The turn-rate limit, or the bank-angle rate when turns are unlimited."""
         if isinstance(self.max_turn_rate_deg_s, float):
             return math.radians(self.max_turn_rate_deg_s)
+        from relaysim.kinematics import turn_rate_from_bank  # lazy: validation needs no numba
+
         return turn_rate_from_bank(self.bank_angle_deg, self.speed_mps)
 
     @property
@@ -230,6 +232,8 @@ class Scenario(_Model):
 
     @property
     def rate_table(self) -> RateTable:
+        from relaysim.rates import RateTable  # lazy: validation needs no numba
+
         if isinstance(self.rates, str):
             return RateTable.named(self.rates)
         return RateTable.from_values(self.rates.thresholds, self.rates.rates_bps)
