@@ -88,6 +88,25 @@ def _folder(ctx, param, value: str) -> str:
     return value
 
 
+#: Options shared by the commands that run: the results folder and the local worker count.
+_OUT = click.option(
+    "--out",
+    "out_dir",
+    default="results",
+    show_default=True,
+    metavar="DIR",
+    callback=_folder,
+    help="Results folder (a Parquet dataset).",
+)
+_JOBS = click.option(
+    "--jobs",
+    "-j",
+    type=click.IntRange(min=1, max=MAX_JOBS),
+    default=None,
+    help="Parallel runs in local processes (default: all cores).",
+)
+
+
 def _scenario_options(f):
     f = click.option(
         "--set",
@@ -104,15 +123,7 @@ def _scenario_options(f):
 @click.option("--strategy", "-s", metavar="NAME", help="Strategy to run (default: the scenario's).")
 @click.option("--seed", type=click.IntRange(min=0), help="Root random seed (default: the scenario's).")
 @_scenario_options
-@click.option(
-    "--out",
-    "out_dir",
-    default="results",
-    show_default=True,
-    metavar="DIR",
-    callback=_folder,
-    help="Results folder (a Parquet dataset).",
-)
+@_OUT
 @click.option(
     "--mode",
     type=click.Choice(["auto", "event", "fused"]),
@@ -196,24 +207,10 @@ def _print_summary(r, path) -> None:
     default=None,
     help="First seed (default: the scenario's); replications use seed, seed+1, ...",
 )
-@click.option(
-    "--jobs",
-    "-j",
-    type=click.IntRange(min=1, max=MAX_JOBS),
-    default=None,
-    help="Parallel runs in local processes (default: all cores).",
-)
+@_JOBS
 @_SCHEDULER
 @_scenario_options
-@click.option(
-    "--out",
-    "out_dir",
-    default="results",
-    show_default=True,
-    metavar="DIR",
-    callback=_folder,
-    help="Results folder.",
-)
+@_OUT
 @click.option("--quiet", "-q", is_flag=True, help="No progress bar.")
 def compare(
     scenario,
@@ -289,23 +286,9 @@ def compare(
 
 @cli.command()
 @click.argument("sweep_file", metavar="SWEEP.yaml")
-@click.option(
-    "--jobs",
-    "-j",
-    type=click.IntRange(min=1, max=MAX_JOBS),
-    default=None,
-    help="Parallel runs in local processes (default: all cores).",
-)
+@_JOBS
 @_SCHEDULER
-@click.option(
-    "--out",
-    "out_dir",
-    default="results",
-    show_default=True,
-    metavar="DIR",
-    callback=_folder,
-    help="Results folder.",
-)
+@_OUT
 @click.option("--fail-fast", is_flag=True, help="Stop at the first failing run (default: record it, go on).")
 @click.option(
     "--dry-run", is_flag=True, help="Print the run matrix and what is already complete; run nothing."
