@@ -190,7 +190,15 @@ def _print_summary(r, path) -> None:
     "names",
     default="fixed,capf,capf-game",
     show_default=True,
-    help="Comma-separated strategies; gains are relative to the first.",
+    help="Comma-separated strategies; gains are relative to the first (or --baseline).",
+)
+@click.option("--baseline", metavar="NAME", help="The strategy gains are relative to (default: the first).")
+@click.option(
+    "--metric",
+    type=click.Choice(["psi", "flow", "fair"]),
+    default="psi",
+    show_default=True,
+    help="psi: the sum of hop rates (eq. 10); flow, fair: end-to-end (docs/model.md).",
 )
 @click.option(
     "--replications",
@@ -215,6 +223,8 @@ def _print_summary(r, path) -> None:
 def compare(
     scenario,
     names,
+    baseline,
+    metric,
     replications,
     first_seed,
     jobs,
@@ -261,16 +271,27 @@ def compare(
     ) as bar:
         task = bar.add_task("", total=total)
         table, path = compare_runs(
-            s, strategies, seeds, out_dir, jobs, lambda: bar.advance(task), scheduler, connect_timeout
+            s,
+            strategies,
+            seeds,
+            out_dir,
+            jobs,
+            lambda: bar.advance(task),
+            scheduler,
+            connect_timeout,
+            metric,
+            baseline,
         )
+    base = baseline or strategies[0]
     t = Table(
-        title=f"relaysim compare: {s.name}, {replications} paired replications (seeds {seeds[0]}-{seeds[-1]})"
+        title=f"relaysim compare: {s.name}, {metric}, {replications} paired replications "
+        f"(seeds {seeds[0]}-{seeds[-1]})"
     )
     for col in (
         "strategy",
-        "mean throughput (bit/s) [95% CI]",
-        f"gain over {strategies[0]} % [95% CI]",
-        f"advantage over {strategies[0]}",
+        f"mean {metric} (bit/s) [95% CI]",
+        f"gain over {base} % [95% CI]",
+        f"advantage over {base}",
     ):
         t.add_column(col, justify="right")
     for row in table.itertuples():
@@ -280,7 +301,7 @@ def compare(
             f"{row.gain_pct:+.2f} [{row.gain_ci_low:+.2f}, {row.gain_ci_high:+.2f}]",
             f"{row.advantage_ratio:.3f}",
         )
-    out.print(t)
+    Console(width=max(out.width, 100)).print(t)  # four wide columns
     out.print(f"results: {out_dir}/ (comparison table: {path})", soft_wrap=True)
 
 

@@ -138,12 +138,28 @@ def run_comparison(
             progress()
 
 
-def paired_table(summary: pd.DataFrame, trace: pd.DataFrame, strategies: list[str]) -> pd.DataFrame:
-    """The comparison table (one row per strategy, gains against ``strategies[0]``) from the
-    summary and trace rows of one scenario."""
-    per_seed = summary.pivot_table(index="seed", columns="strategy", values="mean_throughput_bps")
-    base = strategies[0]
-    wide = trace.pivot_table(index=["seed", "tick"], columns="strategy", values="throughput_bps")
+#: The metrics a comparison can be made on: summary column (every period), trace column
+#: (recorded periods). psi is eq. 10; flow and fair are end-to-end (docs/model.md).
+METRICS = {
+    "psi": ("mean_throughput_bps", "throughput_bps"),
+    "flow": ("mean_flow_bps", "flow_bps"),
+    "fair": ("mean_fair_bps", "fair_bps"),
+}
+
+
+def paired_table(
+    summary: pd.DataFrame,
+    trace: pd.DataFrame,
+    strategies: list[str],
+    metric: str = "psi",
+    baseline: str | None = None,
+) -> pd.DataFrame:
+    """The comparison table (one row per strategy, gains against ``baseline``, default the
+    first strategy) on ``metric`` from the summary and trace rows of one scenario."""
+    mean_col, trace_col = metric_columns(metric)
+    base = strategies[0] if baseline is None else baseline
+    per_seed = summary.pivot_table(index="seed", columns="strategy", values=mean_col)
+    wide = trace.pivot_table(index=["seed", "tick"], columns="strategy", values=trace_col)
     rows = []
     for st in strategies:
         mean = t_interval(per_seed[st].dropna())
@@ -151,6 +167,8 @@ def paired_table(summary: pd.DataFrame, trace: pd.DataFrame, strategies: list[st
         rows.append(
             {
                 "strategy": st,
+                "metric": metric,
+                "baseline": base,
                 "replications": int(per_seed[st].count()),
                 "mean_throughput_bps": mean.mean,
                 "ci_low": mean.low,
@@ -164,19 +182,43 @@ def paired_table(summary: pd.DataFrame, trace: pd.DataFrame, strategies: list[st
     return pd.DataFrame(rows)
 
 
+def metric_columns(metric: str) -> tuple[str, str]:
+    """(summary column, trace column) of a metric name, or one line naming the choices."""
+    if metric not in METRICS:
+        from relaysim.errors import ScenarioError
+
+        raise ScenarioError(f"unknown metric {metric!r}; choose one of {', '.join(METRICS)}")
+    return METRICS[metric]
+
+
 def compare_table(
-    out_dir: str | Path, scenario_name: str, strategies: list[str], seeds: list[int]
+    out_dir: str | Path,
+    scenario_name: str,
+    strategies: list[str],
+    seeds: list[int],
+    metric: str = "psi",
+    baseline: str | None = None,
 ) -> pd.DataFrame:
     """:func:`paired_table` for one scenario and these seeds, read from a results folder."""
-    summary = read_table(out_dir, "summary")
-    summary = summary[(summary.scenario == scenario_name) & summary.seed.isin(seeds)]
-    trace = read_table(out_dir, "trace", columns=["scenario", "strategy", "seed", "tick", "throughput_bps"])
-    trace = trace[(trace.scenario == scenario_name) & trace.seed.isin(seeds)]
+    from relaysim.errors import ScenarioError
     from relaysim.recorder import partition_value
 
+    if baseline is not None and baseline not in strategies:
+        raise ScenarioError(
+            f"--baseline {baseline!r} is not one of the strategies compared ({', '.join(strategies)})"
+        )
+    trace_col = metric_columns(metric)[1]
+    summary = read_table(out_dir, "summary")
+    summary = summary[(summary.scenario == scenario_name) & summary.seed.isin(seeds)]
+    trace = read_table(out_dir, "trace", columns=["scenario", "strategy", "seed", "tick", trace_col])
+    trace = trace[(trace.scenario == scenario_name) & trace.seed.isin(seeds)]
     stored = [partition_value(st) for st in strategies]  # names as the partitions hold them
-    table = paired_table(summary, trace, stored)
-    table["strategy"] = table["strategy"].map(dict(zip(stored, strategies, strict=True)))
+    table = paired_table(
+        summary, trace, stored, metric, None if baseline is None else partition_value(baseline)
+    )
+    names = dict(zip(stored, strategies, strict=True))
+    table["strategy"] = table["strategy"].map(names)
+    table["baseline"] = table["baseline"].map(names)
     return table
 
 
@@ -189,13 +231,20 @@ def compare(
     progress=None,
     scheduler: str | None = None,
     connect_timeout_s: float = 10.0,
+    metric: str = "psi",
+    baseline: str | None = None,
 ) -> tuple[pd.DataFrame, Path]:
     """A paired comparison, run and tabulated: the table (see :func:`paired_table`) and where
     it was written (``OUT/compare/<scenario>.parquet``), as `relaysim compare` prints them."""
-    from relaysim.errors import ResultsError
+    from relaysim.errors import ResultsError, ScenarioError
 
+    metric_columns(metric)
+    if baseline is not None and baseline not in strategies:
+        raise ScenarioError(
+            f"--baseline {baseline!r} is not one of the strategies compared ({', '.join(strategies)})"
+        )
     run_comparison(scenario, strategies, seeds, out_dir, jobs, progress, scheduler, connect_timeout_s)
-    table = compare_table(out_dir, scenario.name, strategies, seeds)
+    table = compare_table(out_dir, scenario.name, strategies, seeds, metric, baseline)
     path = Path(out_dir) / "compare" / f"{scenario.name}.parquet"
     try:
         path.parent.mkdir(parents=True, exist_ok=True)

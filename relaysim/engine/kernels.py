@@ -132,6 +132,22 @@ def account(t_s: float, links: np.ndarray, table: np.ndarray, range_m: float) ->
 
 
 @kernel
+def end_to_end(links: np.ndarray) -> tuple[float, float]:
+    """(flow, fair) of the rates carried this period (docs/model.md, "End-to-end throughput"):
+    flow = min(C_0, sum_i C_i), what the relay can carry between the GS and the mission UAVs
+    when the GS hop is shared; fair = n * min(C_0 / n, min_i C_i), the max-min fair total."""
+    n = links.shape[1] - 1
+    c0 = links[RATE_TRUE, 0]
+    total = 0.0
+    least = math.inf
+    for i in range(1, n + 1):
+        r = links[RATE_TRUE, i]
+        total += r
+        least = min(least, r)
+    return min(c0, total), n * min(c0 / n, least)
+
+
+@kernel
 def row_sums(links: np.ndarray) -> tuple[float, float]:
     """(sum of true CSI, achieved throughput) of the current period, summed in link order."""
     sum_h = 0.0
@@ -152,7 +168,7 @@ def record_row(
     trace_row: np.ndarray,
     link_rows: np.ndarray,
 ) -> None:
-    """Write the record of the period just decided: ``trace_row[:8]`` (see
+    """Write the record of the period just decided: ``trace_row[:10]`` (see
     ``relaysim.columns.TRACE_BASE``; the relay position is where the period started, the heading
     the one it flew) and ``link_rows`` (links x ``LINK_COLUMNS``)."""
     L = links
@@ -165,6 +181,7 @@ def record_row(
     trace_row[5] = sum_rate
     trace_row[6] = planned
     trace_row[7] = sum_h
+    trace_row[8], trace_row[9] = end_to_end(links)
     rows = (H_TRUE, CSI_REP, RATE_TRUE, D_TRUE, AGE)
     for i in range(L.shape[1]):
         for c in range(5):

@@ -25,8 +25,9 @@ from __future__ import annotations
 
 import math
 
+from relaysim.columns import TRACE_BASE
 from relaysim.compiled import step
-from relaysim.engine.kernels import advance, receive, record_row, sense_at
+from relaysim.engine.kernels import advance, end_to_end, receive, record_row, sense_at
 from relaysim.engine.state import (
     CSI_REP,
     CSI_TIME,
@@ -40,7 +41,7 @@ from relaysim.engine.state import (
     Y,
 )
 
-TRACE_INFO_OFFSET = 8  # len(relaysim.columns.TRACE_BASE): info values follow the base columns
+TRACE_INFO_OFFSET = len(TRACE_BASE)  # info values follow the base columns
 
 
 @step
@@ -116,6 +117,9 @@ def after_decision(st, tick, dx, dy, decided):
         st.relay, dx, dy, st.max_turn_rad, st.step_m, t_s, st.links, st.table, st.range_m
     )
     st.planned_sum += psi
+    flow, fair = end_to_end(st.links)
+    st.flow_sum += flow
+    st.fair_sum += fair
     st.prev = psi
     if tick % st.every == 0:
         r = st.rows

@@ -181,7 +181,7 @@ def simulate_with(
         raise
     wall = time.perf_counter() - started
     periods = world.periods_done
-    achieved_sum, planned_sum = totals(world.state)
+    achieved_sum, planned_sum, flow_sum, fair_sum = totals(world.state)
     mean = achieved_sum / periods
     link_mean = world.links[RATE_SUM] / periods
     summary = {
@@ -189,6 +189,8 @@ def simulate_with(
         "duration_s": periods * s.control_period_s,
         "mean_throughput_bps": mean,
         "mean_planned_throughput_bps": planned_sum / periods,
+        "mean_flow_bps": flow_sum / periods,
+        "mean_fair_bps": fair_sum / periods,
         "wall_s": wall,
         "us_per_period": wall / periods * 1e6,
         "config_hash": s.config_hash,

@@ -76,6 +76,8 @@ FIELDS = (
     ("prev", f8),  # psi of the previous period (nan before the first)
     ("achieved_sum", f8),
     ("planned_sum", f8),
+    ("flow_sum", f8),  # end-to-end metrics, summed (docs/model.md)
+    ("fair_sum", f8),
     ("decided", b1),  # the strategy has decided at least once
     ("status", i8),
     ("fail_dx", f8),
@@ -133,6 +135,7 @@ def _new_state(
         meas_tick, meas_csi, meas_d, meas_xy, meas_recv,
     )  # fmt: skip
     st.prev, st.achieved_sum, st.planned_sum = np.nan, 0.0, 0.0
+    st.flow_sum, st.fair_sum = 0.0, 0.0
     st.decided, st.status, st.fail_dx, st.fail_dy = False, 0, 0.0, 0.0
     st.decide, st.params, st.info = decide, params, info
     st.rows, st.trace_out, st.links_out = 0, trace_out, links_out
@@ -221,5 +224,5 @@ def observation_arrays(st):
 
 @step
 def totals(st):
-    """(sum of achieved throughput, sum of planned throughput) over the periods run."""
-    return st.achieved_sum, st.planned_sum
+    """Sums over the periods run: (achieved psi, planned psi, flow, fair)."""
+    return st.achieved_sum, st.planned_sum, st.flow_sum, st.fair_sum
