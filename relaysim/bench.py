@@ -24,7 +24,7 @@ import numpy as np
 from relaysim import registry
 from relaysim.compiled import bind
 from relaysim.engine.period import run_stretch
-from relaysim.engine.run import build_world, make_context, simulate
+from relaysim.engine.run import build_world, make_context, simulate, wants_oracle
 from relaysim.loading import find_scenario, load_scenario
 
 
@@ -70,7 +70,7 @@ def time_floor(scenario: str, strategy: str, periods: int, repeat: int) -> Timin
     samples = []
     for _ in range(repeat + 1):
         strat = registry.create(strategy, s.params_for(strategy))
-        strat.reset(make_context(s))
+        strat.reset(make_context(s, oracle=wants_oracle(strat)))
         world, _ = build_world(s, strat, strategy, "fused")
         world.fill_block(0, periods)
         run = bind(run_stretch, world.state, 0, 0, False, False)
@@ -179,7 +179,7 @@ def time_decisions(strategy: str, n: int, decisions: int) -> tuple[float, float]
     except (TypeError, ValueError):  # not a periodic planner: it decides every call anyway
         strat = factory()
     obs = observations_for(s, decisions + 1, seed=n)
-    strat.reset(make_context(s))
+    strat.reset(make_context(s, oracle=wants_oracle(strat)))
     strat.decide(obs[0])  # compiles or loads kernels
     times, evals = [], []
     for o in obs[1:]:

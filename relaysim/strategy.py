@@ -13,7 +13,7 @@ dispatch on read-only arrays is an order of magnitude slower.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from types import MappingProxyType
 from typing import Any, ClassVar, NamedTuple, Protocol, runtime_checkable
@@ -40,6 +40,19 @@ class StrategyContext:
     rng: np.random.Generator
     relay_start_xy_m: np.ndarray  # (2,)
     design_turn_rate_rad_s: float  # the turn-rate limit, or the bank-angle rate when unlimited
+    #: Knowledge no deployable planner has (see :class:`Oracle`): given only to a strategy whose
+    #: class sets ``wants_oracle = True``; None for every other strategy.
+    oracle: Oracle | None = None
+
+
+@dataclass(frozen=True, slots=True)
+class Oracle:
+    """What an *oracle* reference strategy may know in advance: where every node will be at
+    any time of the run, and how long the run is. A strategy gets it only by declaring
+    ``wants_oracle = True``; its runs are then marked ``oracle`` in the summary."""
+
+    positions: Callable[[np.ndarray], np.ndarray]  # times (s) -> (len, n+1, 2) node positions
+    duration_s: float
 
 
 class _ObservationFields(NamedTuple):
@@ -237,3 +250,6 @@ class Strategy(Protocol):
     def decide(self, obs: Observation) -> Decision: ...
 
     # Optional, for fused mode: ``def fused(self) -> FusedDecide``, called after ``reset``.
+    # Optional: ``def summary(self) -> Mapping[str, float]``, called after the run; its items go
+    # into the run summary as ``strategy_<key>`` columns.
+    # Optional: ``wants_oracle: ClassVar[bool] = True`` to receive ``ctx.oracle``.

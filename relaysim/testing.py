@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from relaysim.engine.run import make_context, simulate_with, with_run_settings
+from relaysim.engine.run import make_context, simulate_with, wants_oracle, with_run_settings
 from relaysim.engine.world import World
 from relaysim.errors import RelaysimError
 from relaysim.loading import scenario_from_dict
@@ -137,7 +137,7 @@ def _decisions(factory, params, s: Scenario, count: int, problems: list[str]) ->
             problems.append(f"has no {attr}() method")
     if problems:
         return []
-    ctx = make_context(s)
+    ctx = make_context(s, oracle=wants_oracle(factory))
     try:
         strategy.reset(ctx)
     except Exception as exc:  # noqa: BLE001

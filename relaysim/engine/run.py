@@ -17,7 +17,7 @@ from relaysim.engine import processes as P
 from relaysim.engine.decision import bind_decision
 from relaysim.engine.period import run_stretch
 from relaysim.engine.state import RATE_SUM, set_recording, totals
-from relaysim.engine.world import BLOCK_PERIODS, STREAM_STRATEGY, World, build_channel, stream
+from relaysim.engine.world import BLOCK_PERIODS, STREAM_STRATEGY, World, build_channel, build_paths, stream
 from relaysim.errors import (
     PLUGIN_ERRORS,
     ScenarioError,
@@ -28,7 +28,7 @@ from relaysim.errors import (
 from relaysim.loading import scenario_from_dict
 from relaysim.recorder import Recorder
 from relaysim.scenario import Scenario
-from relaysim.strategy import FusedDecide, InfoBuffer, StrategyContext
+from relaysim.strategy import FusedDecide, InfoBuffer, Oracle, StrategyContext, info_number
 
 
 @dataclass(frozen=True, slots=True)
@@ -63,10 +63,25 @@ def with_run_settings(
     return scenario_from_dict({**scenario.model_dump(mode="json"), **update})
 
 
-def make_context(scenario: Scenario, world: World | None = None) -> StrategyContext:
-    """What the strategy may know about a run of ``scenario``."""
+def wants_oracle(strategy) -> bool:
+    """Whether a strategy (class or instance) declares ``wants_oracle = True``."""
+    cls = strategy if isinstance(strategy, type) else type(strategy)
+    return getattr(cls, "wants_oracle", False) is True
+
+
+def make_context(scenario: Scenario, world: World | None = None, *, oracle: bool = False) -> StrategyContext:
+    """What the strategy may know about a run of ``scenario`` (``oracle``: and the knowledge of
+    :class:`~relaysim.strategy.Oracle`, for a strategy that asks for it)."""
     r = scenario.relay
     channel = build_channel(scenario) if world is None else world.channel
+    known = None
+    if oracle:
+        paths = build_paths(scenario)
+
+        def positions(t: np.ndarray) -> np.ndarray:
+            return np.stack([p.positions(np.asarray(t, dtype=np.float64)) for p in paths], axis=1)
+
+        known = Oracle(positions, scenario.duration.control_periods * scenario.control_period_s)
     weights = [scenario.ground_station.weight] + [u.weight for u in scenario.mission_uavs]
     return StrategyContext(
         control_period_s=scenario.control_period_s,
@@ -81,6 +96,7 @@ def make_context(scenario: Scenario, world: World | None = None) -> StrategyCont
         rng=stream(scenario.seed, STREAM_STRATEGY),
         relay_start_xy_m=np.array(r.start_xy_m),
         design_turn_rate_rad_s=r.design_turn_rate_rad_s,
+        oracle=known,
     )
 
 
@@ -139,7 +155,8 @@ def simulate_with(
         s = with_run_settings(s, name, None)
     name = origin.name
     where = origin
-    ctx = make_context(s)
+    oracle = wants_oracle(strat)
+    ctx = make_context(s, oracle=oracle)
     provenance = {
         "package_version": __version__,
         "strategy": name,
@@ -201,7 +218,13 @@ def simulate_with(
         "n_mission_uavs": len(s.mission_uavs),
         "mode": mode,
         "mode_reason": reason,
+        "oracle": oracle,
     }
+    try:
+        summary.update(_strategy_summary(strat, name))
+    except BaseException as exc:
+        rec.fail(exc)
+        raise
     rec.close(summary, {"mean_rate_bps": link_mean})
     return RunResult(
         scenario=s.name,
@@ -215,6 +238,18 @@ def simulate_with(
         out_dir=Path(out_dir),
         summary=summary,
     )
+
+
+def _strategy_summary(strat, name: str) -> dict[str, float]:
+    """The strategy's own summary values (optional ``summary()``), as ``strategy_<key>``."""
+    report = getattr(strat, "summary", None)
+    if not callable(report):
+        return {}
+    try:
+        items = dict(report())
+        return {f"strategy_{key}": info_number(str(key), value) for key, value in items.items()}
+    except PLUGIN_ERRORS as exc:
+        raise StrategyRuntimeError(name, 0, f"summary() raised {type(exc).__name__}: {exc}") from exc
 
 
 def choose_mode(s: Scenario, strat, name: str) -> tuple[str, str]:

@@ -1,0 +1,121 @@
+"""static-best: an oracle reference for static placements, not a deployable planner.
+
+It knows the mission UAVs' paths for the whole run in advance (``ctx.oracle``, which only a
+strategy that sets ``wants_oracle`` receives), picks the orbit centre ``q`` that maximises the
+time average, over the run, of the objective evaluated on the mean channel (no fading)
+
+    J(q) = mean_t  M(C(h_0(q, t)), ..., C(h_n(q, t))),   M = psi | flow | fair (docs/model.md)
+
+with ``h_i`` the channel model's predicted CSI and ``C`` the rate table (0 beyond range D), and
+then flies there from the scenario's start under the same kinematics as every strategy and
+orbits it like ``fixed``. The search: a coarse grid over the box that holds every node's path
+(and the start), then Nelder-Mead (scipy) from the best few grid points on J plus a small
+continuous tie-breaker (J is piecewise constant). The transit to the centre is not in J; the
+predicted J and the centre go into the run summary (``strategy_center_x_m``, ``strategy_center_y_m``,
+``strategy_predicted_bps``).
+
+It answers "how good is the best orbit you could have parked, had you known the future?": an
+upper reference for static placements, against which a planner's gain means tracking, not
+relocation.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import ClassVar
+
+import numpy as np
+from scipy.optimize import minimize
+
+from relaysim.strategy import StrategyContext
+from strategies.fixed import FixedCruise
+
+OBJECTIVES = ("psi", "flow", "fair")
+
+
+def metric(rates: np.ndarray, objective: str) -> np.ndarray:
+    """psi, flow or fair of rates ``(..., n+1)`` (link 0 the ground station)."""
+    if objective == "psi":
+        return rates.sum(axis=-1)
+    c0, uavs = rates[..., 0], rates[..., 1:]
+    if objective == "flow":
+        return np.minimum(c0, uavs.sum(axis=-1))
+    n = uavs.shape[-1]
+    return n * np.minimum(c0 / n, uavs.min(axis=-1))
+
+
+class StaticBest(FixedCruise):
+    """Oracle: orbit the best static centre for the run, known in advance (a reference, not a planner)."""
+
+    name: ClassVar[str] = "static-best"
+    wants_oracle: ClassVar[bool] = True
+
+    def __init__(
+        self,
+        objective: str = "psi",
+        radius_m: float = 5_000.0,
+        sample_every_s: float = 10.0,
+        grid: int = 41,
+        convergence_gain: float = 4.0,
+    ) -> None:
+        if objective not in OBJECTIVES:
+            raise ValueError(f"objective must be one of {', '.join(OBJECTIVES)}, got {objective!r}")
+        if not (sample_every_s > 0 and math.isfinite(sample_every_s)):
+            raise ValueError(f"sample_every_s must be a positive number, got {sample_every_s}")
+        if not (isinstance(grid, int) and 3 <= grid <= 401):
+            raise ValueError(f"grid must be an integer from 3 to 401, got {grid!r}")
+        super().__init__(radius_m=radius_m, convergence_gain=convergence_gain)
+        self.objective = objective
+        self.sample_every_s = float(sample_every_s)
+        self.grid = grid
+        self.center = (math.nan, math.nan)
+        self.predicted = math.nan
+
+    def setup(self, ctx: StrategyContext) -> np.ndarray:
+        if ctx.oracle is None:
+            raise ValueError("static-best needs the oracle (ctx.oracle), which the engine gives it")
+        self.center, self.predicted = self.best_center(ctx)
+        self.center_xy_m = self.center
+        return super().setup(ctx)
+
+    def average(self, ctx: StrategyContext, q: np.ndarray, node_xy: np.ndarray) -> np.ndarray:
+        """J at candidate centres ``q`` (m, 2) over node positions ``node_xy`` (T, n+1, 2)."""
+        d = ctx.channel.distances(q[:, None, :], node_xy[None, :, :, :])  # (m, T, n+1)
+        rates = ctx.rate_table.rate(ctx.channel.snr_mean(d)) * (d <= ctx.channel.range_m)
+        return metric(rates, self.objective).mean(axis=1)
+
+    def best_center(self, ctx: StrategyContext) -> tuple[tuple[float, float], float]:
+        """(centre, predicted J there)."""
+        assert ctx.oracle is not None
+        count = max(2, int(ctx.oracle.duration_s / self.sample_every_s) + 1)
+        times = np.linspace(0.0, ctx.oracle.duration_s, count)
+        node_xy = ctx.oracle.positions(times)  # (T, n+1, 2)
+        pts = np.concatenate([node_xy.reshape(-1, 2), np.asarray(ctx.relay_start_xy_m)[None, :]])
+        lo, hi = pts.min(axis=0), pts.max(axis=0)
+        xs = np.linspace(lo[0], hi[0], self.grid)
+        ys = np.linspace(lo[1], hi[1], self.grid)
+        cand = np.stack(np.meshgrid(xs, ys, indexing="ij"), axis=-1).reshape(-1, 2)
+        values = np.concatenate([self.average(ctx, c, node_xy) for c in np.array_split(cand, 64)])
+        # Tie-breaker: J is piecewise constant; prefer the centre of a plateau (nearer the mean of
+        # the nodes' positions), without changing which plateau is best.
+        spread = float(np.hypot(*(hi - lo))) or 1.0
+        mid = node_xy.reshape(-1, 2).mean(axis=0)
+
+        def loss(q: np.ndarray) -> float:
+            value = self.average(ctx, q[None, :], node_xy)[0]
+            return -value + 1e-6 * float(np.hypot(*(q - mid))) / spread
+
+        best_q, best_loss = cand[int(np.argmax(values))], math.inf
+        for start in cand[np.argsort(-values)[:3]]:
+            res = minimize(
+                loss, start, method="Nelder-Mead", options={"xatol": 10.0, "fatol": 1e-9, "maxiter": 400}
+            )
+            if res.fun < best_loss:
+                best_q, best_loss = res.x, float(res.fun)
+        value = float(self.average(ctx, best_q[None, :], node_xy)[0])
+        if value < float(values.max()):  # never worse than the best grid point
+            best_q, value = cand[int(np.argmax(values))], float(values.max())
+        return (float(best_q[0]), float(best_q[1])), value
+
+    def summary(self) -> dict[str, float]:
+        return {"center_x_m": self.center[0], "center_y_m": self.center[1], "predicted_bps": self.predicted}
