@@ -277,10 +277,40 @@ def scenario_from_dict(raw: dict[str, Any], source: str = "<scenario>") -> Scena
         raise ScenarioError(_first_error(exc, source)) from None
 
 
+def _branch(err: Any) -> str | None:
+    """The model-union member an error comes from (pydantic names it by class, or as
+    ``function-after[validator(), Class]``), if any."""
+    for part in err["loc"]:
+        if isinstance(part, str) and part[:1].isupper():
+            return part
+        if isinstance(part, str) and part.startswith("function-after[") and part.endswith("]"):
+            return part.rsplit(",", 1)[-1].strip(" ]")
+    return None
+
+
+#: Error types that say the input is not shaped like that union member at all.
+_MISFIT = {"extra_forbidden", "model_type", "model_attributes_type", "dict_type"}
+
+
 def _first_error(exc: ValidationError, source: str) -> str:
     errors = exc.errors(include_url=False)
-    # A union reports one error per member; the literal member's is rarely the useful one.
-    err = next((e for e in errors if e["type"] != "literal_error"), errors[0])
+    # A union of models reports errors per member: take a member the input is shaped like (no
+    # unknown key, not a wrong kind of value), so a wrong value is not reported as an unknown
+    # key of another member. If none fits, a union with a literal member says what is allowed.
+    tagged: dict[str, list] = {}
+    for e in errors:
+        if (b := _branch(e)) is not None:
+            tagged.setdefault(b, []).append(e)
+    fitting = [b for b, es in tagged.items() if all(e["type"] not in _MISFIT for e in es)]
+    if len(tagged) > 1 and fitting:
+        pool = tagged[fitting[0]]
+        err = next((e for e in pool if e["type"] != "literal_error"), pool[0])
+    elif len(tagged) > 1 and any(
+        e["type"] == "literal_error" and not isinstance(e.get("input"), dict) for e in errors
+    ):
+        err = next(e for e in errors if e["type"] == "literal_error" and not isinstance(e.get("input"), dict))
+    else:
+        err = next((e for e in errors if e["type"] != "literal_error"), errors[0])
     loc = err["loc"]
     where = _format_loc(loc)
     if err["type"] == "extra_forbidden":
@@ -301,13 +331,18 @@ def _format_loc(loc: tuple) -> str:
     for part in loc:
         if isinstance(part, int):
             out += f"[{part}]"
-        elif part in (
-            "circle",
-            "rectangle",
-            "polyline",
-            "function-after[_table(), Rates]",
-        ) or part.startswith(("function-", "literal[", "float", "constrained")):
-            continue
+        elif (
+            part
+            in (
+                "circle",
+                "rectangle",
+                "polyline",
+                "function-after[_table(), Rates]",
+            )
+            or part.startswith(("function-", "literal[", "float", "constrained"))
+            or part[:1].isupper()
+        ):
+            continue  # a union member's tag, not a key
         else:
             out += f".{part}" if out else str(part)
     return out

@@ -14,6 +14,7 @@ import json
 import math
 from typing import TYPE_CHECKING, Annotated, Any, Literal
 
+import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 if TYPE_CHECKING:
@@ -147,9 +148,22 @@ class Channel(_Model):
         return 7.84 if self.snr_ref is None else self.snr_ref
 
 
+#: How the band below the first threshold is read: it carries the first rate (the paper's table
+#: as printed, the default), or it is an outage (rate 0), the usual reading of adaptive modulation.
+BelowFirst = Literal["first_rate", "outage"]
+
+
+class NamedRates(_Model):
+    """A named table with a reading of its lowest band."""
+
+    table: Literal["table1", "table2"]
+    below_first_threshold: BelowFirst = "first_rate"
+
+
 class Rates(_Model):
     thresholds: Annotated[list[NonNegative], Field(max_length=64)]
     rates_bps: Annotated[list[NonNegative], Field(max_length=65)]
+    below_first_threshold: BelowFirst = "first_rate"
 
     @model_validator(mode="after")
     def _table(self) -> Rates:
@@ -198,7 +212,7 @@ class Scenario(_Model):
     relay: Relay
     mission_uavs: Annotated[list[MissionUav], Field(min_length=1, max_length=MAX_MISSION_UAVS)]
     channel: Channel = Channel()
-    rates: Literal["table1", "table2"] | Rates = "table1"
+    rates: Literal["table1", "table2"] | NamedRates | Rates = "table1"
     csi: Csi = Csi()
     record: Record = Record()
 
@@ -236,7 +250,14 @@ class Scenario(_Model):
 
         if isinstance(self.rates, str):
             return RateTable.named(self.rates)
-        return RateTable.from_values(self.rates.thresholds, self.rates.rates_bps)
+        if isinstance(self.rates, NamedRates):
+            table = RateTable.named(self.rates.table)
+            thresholds, rates = table.thresholds, table.rates_bps
+        else:
+            thresholds, rates = np.asarray(self.rates.thresholds), np.asarray(self.rates.rates_bps)
+        if self.rates.below_first_threshold == "outage":
+            rates = np.concatenate(([0.0], rates[1:]))
+        return RateTable.from_values(thresholds, rates)
 
     @property
     def csi_period_s(self) -> float:

@@ -208,3 +208,37 @@ def test_config_hash_changes_with_content(tiny_dict):
     a = scenario_from_dict(tiny_dict).config_hash
     tiny_dict["seed"] = 4
     assert scenario_from_dict(tiny_dict).config_hash != a
+
+
+@pytest.mark.parametrize(
+    ("rates", "match"),
+    [
+        ({"table": "table3"}, r"rates\.table: Input should be 'table1' or 'table2' \(got 'table3'\)"),
+        ({"table": "table1", "below_first_threshold": "never"}, r"rates\.below_first_threshold: .*'outage'"),
+        ("table9", r"rates: Input should be 'table1' or 'table2' \(got 'table9'\)"),
+        ({"tabel": "table1"}, r"unknown key 'tabel'; did you mean 'table'\?"),
+    ],
+)
+def test_rate_table_errors_name_the_member_that_fits(tiny_dict, rates, match):
+    tiny_dict["rates"] = rates
+    with pytest.raises(ScenarioError, match=match):
+        scenario_from_dict(tiny_dict, source="t.yaml")
+
+
+def test_the_outage_reading_of_the_lowest_band(tiny_dict, tmp_path):
+    from relaysim.engine import simulate
+    from relaysim.results import load_results
+
+    tiny_dict["rates"] = {"table": "table2", "below_first_threshold": "outage"}
+    outage = scenario_from_dict(tiny_dict)
+    assert outage.rate_table.rate([1.0, 1.8, 3.6, 7.2]).tolist() == [0.0, 2.0, 4.0, 6.0]
+    tiny_dict["rates"] = "table2"
+    paper = scenario_from_dict(tiny_dict)
+    links = {}
+    for name, s in (("paper", paper), ("outage", outage)):  # fixed: the path does not depend on rates
+        simulate(s, strategy="fixed", out_dir=tmp_path / name)
+        links[name] = load_results(tmp_path / name).links.sort_values(["tick", "link"]).reset_index(drop=True)
+    a, b = links["paper"], links["outage"]
+    assert (a.rate_bps == 1.0).any()  # the lowest band occurs in this run
+    expected = a.rate_bps.where(a.rate_bps != 1.0, 0.0)
+    assert b.rate_bps.tolist() == expected.tolist()
