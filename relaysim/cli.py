@@ -595,11 +595,14 @@ def query(results, table, where, group_by, metrics, fmt):
     callback=_folder,
     help="Where to write.",
 )
-def report(results, out_dir):
+@click.option(
+    "--baseline", metavar="NAME", help="The strategy gains are against (default: fixed, if it ran)."
+)
+def report(results, out_dir, baseline):
     """Figures (PNG) and an HTML page with the comparison tables, from a results folder."""
     from relaysim.report import build_report
 
-    page = build_report(results, out_dir)
+    page = build_report(results, out_dir, baseline)
     out.print(f"report: {page}", soft_wrap=True)
 
 

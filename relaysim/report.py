@@ -21,7 +21,7 @@ import pandas as pd
 
 from relaysim.errors import RelaysimError, ResultsError
 from relaysim.experiment import paired_table
-from relaysim.recorder import TABLES
+from relaysim.recorder import TABLES, partition_value
 from relaysim.results import ResultsWarning, load_results
 
 
@@ -82,8 +82,10 @@ def _writing(out: Path):
         raise ResultsError(f"cannot write the report to {out}: {exc.strerror or exc}") from None
 
 
-def build_report(results: str | Path, out_dir: str | Path) -> Path:
-    """Write the figures and ``index.html`` into ``out_dir``; returns the HTML path."""
+def build_report(results: str | Path, out_dir: str | Path, baseline: str | None = None) -> Path:
+    """Write the figures and ``index.html`` into ``out_dir``; returns the HTML path. Gains and
+    advantage ratios are against ``baseline`` (default: ``fixed`` if it ran, else the first
+    strategy by name)."""
     plt = _pyplot()
     out = _report_folder(results, out_dir)
     r = load_results(results)
@@ -102,9 +104,12 @@ def build_report(results: str | Path, out_dir: str | Path) -> Path:
         raise ResultsError(f"{results}: no scenario has both a summary and a trace to report on")
     summary = r.summary[r.summary.scenario.isin(scenarios)]
     strategies = list(dict.fromkeys(summary.sort_values("strategy").strategy))
-    if "fixed" in strategies:
-        strategies.remove("fixed")
-        strategies.insert(0, "fixed")
+    if baseline is not None and partition_value(baseline) not in strategies:
+        raise ResultsError(f"--baseline {baseline!r} did not run in {results} (ran: {', '.join(strategies)})")
+    first = partition_value(baseline) if baseline is not None else "fixed"
+    if first in strategies:
+        strategies.remove(first)
+        strategies.insert(0, first)
     main = scenarios[0]
     seed = int(trace[trace.scenario == main].seed.min())
     one = trace[(trace.scenario == main) & (trace.seed == seed)]

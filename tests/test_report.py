@@ -58,3 +58,12 @@ def test_missing_matplotlib_is_one_clear_error(results, tmp_path, monkeypatch):
     monkeypatch.setitem(sys.modules, "matplotlib", None)
     with pytest.raises(RelaysimError, match=r"needs matplotlib: pip install -e '\.\[report\]'"):
         build_report(results, tmp_path / "x")
+
+
+def test_report_baseline_is_chosen_and_checked(results, tmp_path):
+    r = CliRunner().invoke(cli, ["report", str(results), "--out", str(tmp_path / "a"), "--baseline", "capf"])
+    assert r.exit_code == 0, r.output
+    page = (tmp_path / "a" / "index.html").read_text()
+    assert "over capf" in page and "over fixed" not in page
+    bad = CliRunner().invoke(cli, ["report", str(results), "--out", str(tmp_path / "b"), "--baseline", "nope"])
+    assert bad.exit_code == 1 and "--baseline 'nope' did not run" in bad.output
