@@ -7,10 +7,12 @@ Every planner, each ``replan_every_periods`` control periods, searches candidate
 
 with ``h_i(q)`` the channel model's predicted CSI (``ctx.channel.mean_csi``, no fading) for the
 latest reported node positions, ``C`` the rate table (0 beyond range D) and a small continuous
-tie-breaker, because psi itself is piecewise constant. The search region is the disk the relay
-can reach within ``horizon_s`` at cruise speed. Between decisions the relay flies towards the
-chosen target; the engine applies the same turn-rate limit as for CAPF. Each decision records the
-number of objective evaluations and its wall time.
+tie-breaker, because psi itself is piecewise constant. ``objective: flow`` or ``fair`` replaces
+the weighted sum by the end-to-end metric of the predicted rates (docs/model.md; unweighted; IA's
+smooth surrogate stays psi-like, its plans are scored on the objective). The search region is
+the disk the relay can reach within ``horizon_s`` at cruise speed. Between decisions the relay
+flies towards the chosen target; the engine applies the same turn-rate limit as for CAPF. Each
+decision records the number of objective evaluations and its wall time.
 """
 
 from __future__ import annotations
@@ -25,16 +27,40 @@ from relaysim.strategy import Decision, InfoBuffer, Observation, StrategyContext
 
 INFO_KEYS = ("target_x_m", "target_y_m", "evals", "decision_s", "objective")
 
+#: What a planner may maximise (docs/model.md): psi (eq. 10, weighted), or the end-to-end flow
+#: or max-min fair total.
+OBJECTIVES = ("psi", "flow", "fair")
+
+
+def metric(rates: np.ndarray, objective: str) -> np.ndarray:
+    """psi, flow or fair of rates ``(..., n+1)`` (link 0 the ground station), unweighted."""
+    if objective == "psi":
+        return rates.sum(axis=-1)
+    c0, uavs = rates[..., 0], rates[..., 1:]
+    if objective == "flow":
+        return np.minimum(c0, uavs.sum(axis=-1))
+    n = uavs.shape[-1]
+    return n * np.minimum(c0 / n, uavs.min(axis=-1))
+
 
 class Objective:
-    """psi(q) for a batch of candidate positions, counting evaluations."""
+    """The objective at a batch of candidate positions, counting evaluations: weighted psi (the
+    default), or the unweighted end-to-end ``flow`` or ``fair``, plus the tie-breaker."""
 
-    def __init__(self, ctx: StrategyContext, node_xy: np.ndarray, weights: np.ndarray, eps: float) -> None:
+    def __init__(
+        self,
+        ctx: StrategyContext,
+        node_xy: np.ndarray,
+        weights: np.ndarray,
+        eps: float,
+        objective: str = "psi",
+    ) -> None:
         self.channel = ctx.channel
         self.table = ctx.rate_table
         self.node_xy = np.array(node_xy, dtype=np.float64)
         self.weights = np.asarray(weights, dtype=np.float64)
         self.eps = eps
+        self.objective = objective
         self.evals = 0
 
     def __call__(self, q: np.ndarray) -> np.ndarray:
@@ -43,7 +69,10 @@ class Objective:
         h = self.channel.snr_mean(d)
         rates = self.table.rate(h) * (d <= self.channel.range_m)
         self.evals += len(q)
-        return (rates * self.weights).sum(axis=1) + self.eps * np.log2(1.0 + h).sum(axis=1)
+        value = (
+            (rates * self.weights).sum(axis=1) if self.objective == "psi" else metric(rates, self.objective)
+        )
+        return value + self.eps * np.log2(1.0 + h).sum(axis=1)
 
 
 def clip_to_disk(q: np.ndarray, center: np.ndarray, radius: float) -> np.ndarray:
@@ -63,7 +92,16 @@ class ModelBasedPlanner:
 
     name: ClassVar[str] = "planner"
 
-    def __init__(self, replan_every_periods: int = 100, horizon_s: float = 6000.0, eps: float = 1e-3) -> None:
+    def __init__(
+        self,
+        replan_every_periods: int = 100,
+        horizon_s: float = 6000.0,
+        eps: float = 1e-3,
+        objective: str = "psi",
+    ) -> None:
+        if objective not in OBJECTIVES:
+            raise ValueError(f"objective must be one of {', '.join(OBJECTIVES)}, got {objective!r}")
+        self.objective = objective
         if not (isinstance(replan_every_periods, int) and replan_every_periods >= 1):
             raise ValueError(f"replan_every_periods must be a whole number >= 1, got {replan_every_periods}")
         if not (horizon_s > 0 and math.isfinite(horizon_s)):
@@ -85,7 +123,7 @@ class ModelBasedPlanner:
 
     def plan(self, obs: Observation) -> tuple[np.ndarray, int, float]:
         """(target, objective evaluations, objective at target) for this observation."""
-        objective = Objective(self.ctx, obs.node_xy, self.ctx.weights, self.eps)
+        objective = Objective(self.ctx, obs.node_xy, self.ctx.weights, self.eps, self.objective)
         center = np.array(obs.relay_xy, dtype=np.float64)
         target = np.asarray(self.search(objective, center, self.radius_m, obs), dtype=np.float64)
         evals = objective.evals

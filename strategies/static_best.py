@@ -29,19 +29,7 @@ from scipy.optimize import minimize
 
 from relaysim.strategy import StrategyContext
 from strategies.fixed import FixedCruise
-
-OBJECTIVES = ("psi", "flow", "fair")
-
-
-def metric(rates: np.ndarray, objective: str) -> np.ndarray:
-    """psi, flow or fair of rates ``(..., n+1)`` (link 0 the ground station)."""
-    if objective == "psi":
-        return rates.sum(axis=-1)
-    c0, uavs = rates[..., 0], rates[..., 1:]
-    if objective == "flow":
-        return np.minimum(c0, uavs.sum(axis=-1))
-    n = uavs.shape[-1]
-    return n * np.minimum(c0 / n, uavs.min(axis=-1))
+from strategies.planning import OBJECTIVES, metric
 
 
 class StaticBest(FixedCruise):

@@ -143,3 +143,28 @@ def test_tabu_range_constraint_keeps_every_node_within_d(require_range):
         assert in_range.all() and 2.0 < value < 3.0, (target, value)
     else:
         assert not in_range.all() and value > 4.0, (target, value)
+
+
+@pytest.mark.parametrize("name", ["pso", "tabu", "rusa", "ia"])
+def test_planners_take_an_end_to_end_objective(name):
+    from relaysim import registry
+    from relaysim.bench import complexity_scenario
+    from relaysim.engine.run import make_context
+    from relaysim.testing import observations_for
+    from strategies.planning import Objective
+
+    s = complexity_scenario(2)
+    obs = observations_for(s, 2, seed=1)[1]
+    ctx = make_context(s)
+    flow = Objective(ctx, obs.node_xy, ctx.weights, 0.0, "flow")
+    psi = Objective(ctx, obs.node_xy, ctx.weights, 0.0, "psi")
+    q = np.array([[100_000.0, 0.0], [300_000.0, 10_000.0]])
+    d = ctx.channel.distances(q, obs.node_xy)
+    rates = ctx.rate_table.rate(ctx.channel.snr_mean(d)) * (d <= ctx.channel.range_m)
+    np.testing.assert_array_equal(flow(q), np.minimum(rates[:, 0], rates[:, 1:].sum(1)))
+    np.testing.assert_array_equal(psi(q), rates.sum(1))  # weights are 1 here
+    strat = registry.create(name, {"objective": "flow", "replan_every_periods": 1})
+    strat.reset(ctx)
+    assert strat.decide(obs).info["objective"] >= 0
+    with pytest.raises(Exception, match="objective must be one of psi, flow, fair"):
+        registry.create(name, {"objective": "speed"})

@@ -65,5 +65,7 @@ def test_report_baseline_is_chosen_and_checked(results, tmp_path):
     assert r.exit_code == 0, r.output
     page = (tmp_path / "a" / "index.html").read_text()
     assert "over capf" in page and "over fixed" not in page
-    bad = CliRunner().invoke(cli, ["report", str(results), "--out", str(tmp_path / "b"), "--baseline", "nope"])
+    bad = CliRunner().invoke(
+        cli, ["report", str(results), "--out", str(tmp_path / "b"), "--baseline", "nope"]
+    )
     assert bad.exit_code == 1 and "--baseline 'nope' did not run" in bad.output
