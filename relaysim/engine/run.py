@@ -211,6 +211,7 @@ def simulate_with(
         "wall_s": wall,
         "us_per_period": wall / periods * 1e6,
         "config_hash": s.config_hash,
+        "run_id": run_id or "",  # a sweep's run id (join with sweeps/*.parquet), else empty
         "package_version": __version__,
         "strategy_target": where.target,
         "strategy_distribution": where.distribution,
