@@ -598,11 +598,18 @@ def query(results, table, where, group_by, metrics, fmt):
 @click.option(
     "--baseline", metavar="NAME", help="The strategy gains are against (default: fixed, if it ran)."
 )
-def report(results, out_dir, baseline):
+@click.option(
+    "--metric",
+    type=click.Choice(["psi", "flow", "fair"]),
+    default="psi",
+    show_default=True,
+    help="psi: the sum of hop rates (eq. 10); flow, fair: end-to-end (docs/model.md).",
+)
+def report(results, out_dir, baseline, metric):
     """Figures (PNG) and an HTML page with the comparison tables, from a results folder."""
     from relaysim.report import build_report
 
-    page = build_report(results, out_dir, baseline)
+    page = build_report(results, out_dir, baseline, metric)
     out.print(f"report: {page}", soft_wrap=True)
 
 

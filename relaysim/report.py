@@ -20,7 +20,7 @@ import numpy as np
 import pandas as pd
 
 from relaysim.errors import RelaysimError, ResultsError
-from relaysim.experiment import paired_table
+from relaysim.experiment import metric_columns, paired_table
 from relaysim.recorder import TABLES, partition_value
 from relaysim.results import ResultsWarning, load_results
 
@@ -82,10 +82,13 @@ def _writing(out: Path):
         raise ResultsError(f"cannot write the report to {out}: {exc.strerror or exc}") from None
 
 
-def build_report(results: str | Path, out_dir: str | Path, baseline: str | None = None) -> Path:
+def build_report(
+    results: str | Path, out_dir: str | Path, baseline: str | None = None, metric: str = "psi"
+) -> Path:
     """Write the figures and ``index.html`` into ``out_dir``; returns the HTML path. Gains and
     advantage ratios are against ``baseline`` (default: ``fixed`` if it ran, else the first
-    strategy by name)."""
+    strategy by name); throughput means ``metric`` (psi, flow or fair: docs/model.md)."""
+    mean_col, trace_col = metric_columns(metric)
     plt = _pyplot()
     out = _report_folder(results, out_dir)
     r = load_results(results)
@@ -145,10 +148,10 @@ def build_report(results: str | Path, out_dir: str | Path, baseline: str | None 
     for st in strategies:
         g = one[one.strategy == st]
         window = max(1, len(g) // 200)
-        ax.plot(g.time_s, g.throughput_bps.rolling(window, min_periods=1).mean(), lw=0.8, label=st)
+        ax.plot(g.time_s, g[trace_col].rolling(window, min_periods=1).mean(), lw=0.8, label=st)
     ax.set(
         xlabel="time (s)",
-        ylabel="throughput (bit/s)",
+        ylabel=f"{metric} (bit/s)",
         title=f"{main}: instantaneous throughput (rolling mean)",
     )
     ax.legend(fontsize=8)
@@ -157,7 +160,7 @@ def build_report(results: str | Path, out_dir: str | Path, baseline: str | None 
     # Fig. 11b / 15b: mean throughput with intervals across seeds (the comparison table's).
     tables = {
         scenario: paired_table(
-            s, trace[trace.scenario == scenario], [x for x in strategies if x in set(s.strategy)]
+            s, trace[trace.scenario == scenario], [x for x in strategies if x in set(s.strategy)], metric
         )
         for scenario, s in summary.groupby("scenario")
     }
@@ -165,12 +168,12 @@ def build_report(results: str | Path, out_dir: str | Path, baseline: str | None 
     fig, ax = plt.subplots(figsize=(6, 4))
     errs = (t.mean_throughput_bps - t.ci_low).fillna(0.0)
     ax.bar(t.strategy, t.mean_throughput_bps, yerr=errs, capsize=6, color="tab:blue")
-    ax.set(ylabel="mean throughput (bit/s)", title=f"{main}: mean throughput, 95% CI over seeds")
+    ax.set(ylabel=f"mean {metric} (bit/s)", title=f"{main}: mean {metric}, 95% CI over seeds")
     save(fig, "mean_throughput.png", "Mean throughput with 95 % intervals across seeds (cf. Figs. 11b, 15b)")
 
     # Fig. 12: advantage ratio over time against the first strategy.
     base = strategies[0]
-    wide = one.pivot_table(index="time_s", columns="strategy", values="throughput_bps")
+    wide = one.pivot_table(index="time_s", columns="strategy", values=trace_col)
     fig, ax = plt.subplots(figsize=(9, 4))
     for st in strategies[1:]:
         wins = (wide[st] > wide[base]).astype(float)
@@ -208,10 +211,10 @@ def build_report(results: str | Path, out_dir: str | Path, baseline: str | None 
     )
 
     # Fig. 14: mean throughput per scenario (e.g. different weights).
-    table = summary.groupby(["scenario", "strategy"]).mean_throughput_bps.mean().unstack("strategy")
+    table = summary.groupby(["scenario", "strategy"])[mean_col].mean().unstack("strategy")
     fig, ax = plt.subplots(figsize=(7, 4))
     table.reindex(columns=[s for s in strategies if s in table.columns]).plot.bar(ax=ax, rot=0)
-    ax.set(ylabel="mean throughput (bit/s)", title="mean throughput per scenario (cf. Fig. 14)")
+    ax.set(ylabel=f"mean {metric} (bit/s)", title="mean throughput per scenario (cf. Fig. 14)")
     save(
         fig,
         "scenarios.png",
@@ -262,6 +265,7 @@ def _comparison(tables: dict[str, pd.DataFrame]) -> pd.DataFrame:
                     "scenario": scenario,
                     "strategy": t.strategy,
                     "seeds": t.replications,
+                    "metric": t.metric,
                     "mean (bit/s)": t.mean_throughput_bps.map("{:.4f}".format),
                     "95% CI": [f"[{lo:.4f}, {hi:.4f}]" for lo, hi in zip(t.ci_low, t.ci_high, strict=True)],
                     f"gain over {base} %": [

@@ -69,3 +69,10 @@ def test_report_baseline_is_chosen_and_checked(results, tmp_path):
         cli, ["report", str(results), "--out", str(tmp_path / "b"), "--baseline", "nope"]
     )
     assert bad.exit_code == 1 and "--baseline 'nope' did not run" in bad.output
+
+
+def test_report_on_an_end_to_end_metric(results, tmp_path):
+    r = CliRunner().invoke(cli, ["report", str(results), "--out", str(tmp_path / "f"), "--metric", "flow"])
+    assert r.exit_code == 0, r.output
+    page = (tmp_path / "f" / "index.html").read_text()
+    assert "<td>flow</td>" in page and "<td>psi</td>" not in page
