@@ -98,6 +98,13 @@ _OUT = click.option(
     callback=_folder,
     help="Results folder (a Parquet dataset).",
 )
+_METRIC = click.option(
+    "--metric",
+    type=click.Choice(["psi", "flow", "fair"]),
+    default="psi",
+    show_default=True,
+    help="psi: the sum of hop rates (eq. 10); flow, fair: end-to-end (docs/model.md).",
+)
 _JOBS = click.option(
     "--jobs",
     "-j",
@@ -193,13 +200,7 @@ def _print_summary(r, path) -> None:
     help="Comma-separated strategies; gains are relative to the first (or --baseline).",
 )
 @click.option("--baseline", metavar="NAME", help="The strategy gains are relative to (default: the first).")
-@click.option(
-    "--metric",
-    type=click.Choice(["psi", "flow", "fair"]),
-    default="psi",
-    show_default=True,
-    help="psi: the sum of hop rates (eq. 10); flow, fair: end-to-end (docs/model.md).",
-)
+@_METRIC
 @click.option(
     "--replications",
     "-r",
@@ -598,13 +599,7 @@ def query(results, table, where, group_by, metrics, fmt):
 @click.option(
     "--baseline", metavar="NAME", help="The strategy gains are against (default: fixed, if it ran)."
 )
-@click.option(
-    "--metric",
-    type=click.Choice(["psi", "flow", "fair"]),
-    default="psi",
-    show_default=True,
-    help="psi: the sum of hop rates (eq. 10); flow, fair: end-to-end (docs/model.md).",
-)
+@_METRIC
 def report(results, out_dir, baseline, metric):
     """Figures (PNG) and an HTML page with the comparison tables, from a results folder."""
     from relaysim.report import build_report
