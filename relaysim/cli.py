@@ -180,8 +180,12 @@ def _print_summary(r, path) -> None:
     t.add_column("value", justify="right")
     t.add_row("scenario file", str(path))
     t.add_row("control periods", f"{r.periods:,} ({r.summary['duration_s']:,.0f} s simulated)")
-    t.add_row("mean throughput", f"{r.mean_throughput_bps:.4f} bit/s")
+    t.add_row("mean throughput (psi)", f"{r.mean_throughput_bps:.4f} bit/s")
     t.add_row("mean planned throughput", f"{r.mean_planned_throughput_bps:.4f} bit/s")
+    t.add_row(
+        "mean end-to-end flow, fair",
+        f"{r.summary['mean_flow_bps']:.4f}, {r.summary['mean_fair_bps']:.4f} bit/s",
+    )
     for node, rate in r.link_mean_rate_bps.items():
         t.add_row(f"  link {node} mean rate", f"{rate:.4f} bit/s")
     t.add_row("mode", f"{r.summary['mode']}: {r.summary['mode_reason']}")
