@@ -309,6 +309,9 @@ def _first_error(exc: ValidationError, source: str) -> str:
         e["type"] == "literal_error" and not isinstance(e.get("input"), dict) for e in errors
     ):
         err = next(e for e in errors if e["type"] == "literal_error" and not isinstance(e.get("input"), dict))
+    elif len(tagged) > 1 and any(e["type"] == "extra_forbidden" for e in errors):
+        # No member fits a mapping: an unknown key (a typo) says most, whatever order pydantic uses.
+        err = next(e for e in errors if e["type"] == "extra_forbidden")
     else:
         err = next((e for e in errors if e["type"] != "literal_error"), errors[0])
     loc = err["loc"]
