@@ -292,9 +292,15 @@ def load_sweep(path: str | Path) -> tuple[dict, Path]:
     from relaysim.scenario import read_yaml
 
     path = Path(path)
-    if not path.exists():
+    try:
+        exists, regular = path.exists(), path.is_file()
+    except (OSError, ValueError) as exc:  # a name too long, a NUL byte
+        raise ScenarioError(
+            f"{str(path)[:80]}: cannot read ({getattr(exc, 'strerror', None) or exc})"
+        ) from None
+    if not exists:
         raise ScenarioError(f"{path}: no such sweep file")
-    if not path.is_file():  # /dev/zero, a FIFO or a folder: never read it
+    if not regular:  # /dev/zero, a FIFO or a folder: never read it
         raise ScenarioError(f"{path}: not a regular file; a sweep file is a YAML file")
     doc = read_yaml(path)
     unknown = sorted((k for k in doc if k not in _SWEEP_KEYS), key=str)  # YAML keys need not be strings
@@ -460,9 +466,13 @@ def plan_sweep(path: str | Path) -> list[PlannedRun]:
             "shrink the grid"
         )
     base_path = folder / doc["base"]
-    if not base_path.exists():
+    try:
+        exists, regular = base_path.exists(), base_path.is_file()
+    except (OSError, ValueError) as exc:  # a name too long, a NUL byte
+        raise ScenarioError(f"{path}: base: cannot read ({getattr(exc, 'strerror', None) or exc})") from None
+    if not exists:
         raise ScenarioError(f"{path}: base: no such scenario file {base_path}")
-    if not base_path.is_file():  # /dev/zero, a FIFO or a folder: never read it
+    if not regular:  # /dev/zero, a FIFO or a folder: never read it
         raise ScenarioError(f"{path}: base: {base_path} is not a regular file; name a scenario YAML file")
     try:
         base = resolve_extends(read_yaml(base_path), base_path)

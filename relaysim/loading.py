@@ -154,9 +154,12 @@ def resolve_extends(raw: dict[str, Any], path: Path, seen: frozenset[Path] = fro
     base_name = raw.pop("extends", None)
     if base_name is None:
         return raw
-    if not isinstance(base_name, str):
+    if not isinstance(base_name, str) or not base_name or "\0" in base_name:
         raise ScenarioError(f"{path}: extends must be a file name, got {base_name!r}")
-    base_path = (path.parent / base_name).resolve()
+    try:
+        base_path = (path.parent / base_name).resolve()
+    except (OSError, ValueError) as exc:
+        raise ScenarioError(f"{path}: extends {base_name!r}: {exc}") from None
     if base_path in seen or base_path == path.resolve():
         raise ScenarioError(f"{path}: extends {base_name} makes a cycle")
     base = resolve_extends(read_yaml(base_path), base_path, seen | {path.resolve()})
@@ -188,8 +191,14 @@ def _is_id_list(value: Any) -> bool:
 def find_scenario(name_or_path: str | None) -> Path:
     """A scenario file path: the bundled default, a bundled name (``paper-s2``) or a path."""
     name = name_or_path or "default"
+    if "\0" in name:
+        raise ScenarioError(f"{name!r}: not a file name")
     path = Path(name)
-    if path.suffix in (".yaml", ".yml", ".json") or path.exists():
+    try:
+        exists = path.exists()
+    except OSError as exc:  # e.g. a name too long for the file system
+        raise ScenarioError(f"{name[:80]}: cannot read ({exc.strerror})") from None
+    if path.suffix in (".yaml", ".yml", ".json") or exists:
         return path
     if not re.fullmatch(r"[A-Za-z0-9_][A-Za-z0-9_.-]*", name):
         # Not a bundled name: never look for it (``../x`` must not reach outside the folder).

@@ -295,8 +295,11 @@ class Recorder:
             return
         with contextlib.suppress(Exception):
             self._flush()
-        with contextlib.suppress(Exception):
+        try:
             self._manifest("failed", error=str(error), files=self._files())
+        except Exception:  # noqa: BLE001 - a full disk: no manifest rather than a stale "running" one
+            with contextlib.suppress(OSError):
+                (self._folder("runs") / "manifest.json").unlink()
         with contextlib.suppress(Exception):
             if run_status_at(self.out, self.part) == "complete":
                 kept = self.out / HIDDEN / "failed" / self.part
@@ -312,21 +315,35 @@ class Recorder:
         return {t: sorted(p.name for p in self._folder(t).glob("part-*.parquet")) for t in TABLES}
 
     def _swap_in(self) -> None:
-        """Move the run from its staging folder into the partition (see the module docstring)."""
+        """Move the run from its staging folder into the partition (see the module docstring).
+        Interrupted (Ctrl-C, an OSError), it undoes the renames it made, so the partition holds
+        the old run again and the new one is back in its staging folder."""
         stage = self._folder("runs").parent
         old = stage / "replaced"
         old.mkdir(exist_ok=True)
+        done: list[tuple[Path, Path]] = []
+
+        def move(src: Path, dst: Path) -> None:
+            os.replace(src, dst)
+            done.append((src, dst))
+
         runs = self.out / "runs" / self.part
-        if runs.exists():
-            os.replace(runs, old / "runs")  # first: no manifest claims what is being replaced
-        for table in TABLES:
-            target = self.out / table / self.part
-            if target.exists():
-                os.replace(target, old / table)
-            target.parent.mkdir(parents=True, exist_ok=True)
-            os.replace(stage / table, target)
-        runs.parent.mkdir(parents=True, exist_ok=True)
-        os.replace(stage / "runs", runs)  # last: the new manifest with its files in place
+        try:
+            if runs.exists():
+                move(runs, old / "runs")  # first: no manifest claims what is being replaced
+            for table in TABLES:
+                target = self.out / table / self.part
+                if target.exists():
+                    move(target, old / table)
+                target.parent.mkdir(parents=True, exist_ok=True)
+                move(stage / table, target)
+            runs.parent.mkdir(parents=True, exist_ok=True)
+            move(stage / "runs", runs)  # last: the new manifest with its files in place
+        except BaseException:
+            for src, dst in reversed(done):
+                with contextlib.suppress(OSError):
+                    os.replace(dst, src)
+            raise
         shutil.rmtree(stage, ignore_errors=True)
 
     def _release(self) -> None:

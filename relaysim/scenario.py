@@ -178,7 +178,8 @@ class Rates(_Model):
 
 
 class Csi(_Model):
-    period_s: Annotated[float, Field(gt=0, le=MAX_PERIOD_S)] | None = None  # None: every control period
+    #: None: every control period; else at least a microsecond (the clock's unit).
+    period_s: Annotated[float, Field(ge=1e-6, le=MAX_PERIOD_S)] | None = None
     latency_s: Seconds = 0.0
     loss_probability: Annotated[float, Field(ge=0, lt=1)] = 0.0
     error_db: NonNegative = 0.0  # std. dev. of the log-normal estimation error
@@ -228,6 +229,8 @@ class Scenario(_Model):
         ):
             if value is not None and abs(value * 1e6 - round(value * 1e6)) > 1e-6:
                 raise ValueError(f"{key} = {value} is not a whole number of microseconds")
+            if value and round(value * 1e6) < 1:
+                raise ValueError(f"{key} = {value} is less than a microsecond, the clock's unit")
         if self.csi.period_s is not None and not self.csi.allow_unaligned_period:
             ratio = self.csi.period_s / self.control_period_s
             if ratio < 1 or abs(ratio - round(ratio)) > 1e-9:

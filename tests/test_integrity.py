@@ -178,3 +178,72 @@ def test_compare_refuses_a_strategy_listed_twice(tiny, tmp_path, tiny_file):
         run_comparison(tiny, ["fixed", "fixed"], [1, 2], tmp_path)
     done = run_cli("compare", str(tiny_file), "--strategies", "fixed,fixed", "--out", str(tmp_path), "-q")
     assert done.returncode == 1 and "listed twice" in done.stderr
+
+
+def test_an_interrupted_swap_keeps_the_complete_run(tiny, tmp_path, monkeypatch):
+    import relaysim.recorder as rec
+
+    simulate(tiny, out_dir=tmp_path)
+    before = files(tmp_path)
+    real, pressed = os.replace, []
+
+    def ctrl_c_mid_swap(src, dst):
+        if str(src).endswith("/summary") and "staging" in str(src) and not pressed:
+            pressed.append(src)
+            raise KeyboardInterrupt  # once, after the old manifest, trace and links moved out
+        return real(src, dst)
+
+    monkeypatch.setattr(rec.os, "replace", ctrl_c_mid_swap)
+    with pytest.raises(KeyboardInterrupt):
+        simulate(tiny, out_dir=tmp_path)
+    monkeypatch.setattr(rec.os, "replace", real)
+    assert files(tmp_path) == before and run_status_at(tmp_path, PART) == "complete"
+
+
+def test_a_full_disk_never_leaves_a_running_manifest(tiny, tmp_path, monkeypatch):
+    import relaysim.recorder as rec
+
+    real, calls = rec.write_atomic, []
+
+    def full(path, write):
+        calls.append(path)
+        if len(calls) > 2:  # scenario.json and the "running" manifest fit, then nothing does
+            raise OSError(errno.ENOSPC, "No space left on device")
+        return real(path, write)
+
+    monkeypatch.setattr(rec, "write_atomic", full)
+    with pytest.raises(ResultsError, match="No space left on device"):
+        simulate(tiny, out_dir=tmp_path)
+    assert run_status_at(tmp_path, PART) in ("missing", "failed")
+
+
+def test_off_tick_instants_are_computed_not_listed(tiny_dict):
+    from relaysim.engine.processes import next_off_tick
+    from relaysim.engine.world import World
+    from relaysim.scenario import scenario_from_dict
+
+    tiny_dict["csi"] = {"period_s": 0.015, "allow_unaligned_period": True}
+    world = World(scenario_from_dict(tiny_dict))
+    end = 2_000_000
+    listed = [t for t in range(0, end, 15_000) if t % 10_000]  # by hand: 15 ms instants off 10 ms ticks
+    found, t = [], next_off_tick(world, 0, end)
+    while t is not None:
+        found.append(t)
+        t = next_off_tick(world, t + 1, end)
+    assert found == listed and next_off_tick(world, 44_000, end) == 45_000
+
+
+@pytest.mark.parametrize(
+    ("args", "expected"),
+    [
+        (
+            ["run", "default", "--set", "csi.period_s=1.0e-13", "--set", "csi.allow_unaligned_period=true"],
+            "csi.period_s",
+        ),
+        (["run", "x" * 300], "File name too long"),
+        (["sweep", "s" * 300 + ".yaml", "--dry-run"], "File name too long"),
+    ],
+)
+def test_more_bad_input_is_one_line(tmp_path, args, expected):
+    done = run_cli(*args, "--out", str(tmp_path / "o"))
+    assert done.returncode == 1 and expected in done.stderr and done.stderr.strip().count("\n") == 0

@@ -99,3 +99,10 @@ def test_non_json_values_are_one_line(tmp_path, tiny_dict):
     path.write_text(yaml.safe_dump(tiny_dict).replace("name: tiny", "name: tiny\ndescription: 2020-01-01"))
     with pytest.raises(ScenarioError, match="date is not JSON serializable .*use numbers, strings"):
         load_scenario(path)
+
+
+def test_a_nul_byte_in_extends_is_one_line(tmp_path):
+    path = tmp_path / "nul.yaml"
+    path.write_text('extends: "a\\0b"\nname: x\n')
+    with pytest.raises(ScenarioError, match="extends must be a file name"):
+        load_scenario(path)

@@ -91,12 +91,18 @@ def motion(
         yield At(env, size * world.dt_us, MOTION)
 
 
-def off_tick_instants(world: World, end_us: int) -> list[int]:
-    """Times (µs) of the CSI instants that fall between control ticks, ascending."""
+def next_off_tick(world: World, t_us: int, end_us: int) -> int | None:
+    """The first CSI instant at or after ``t_us`` (µs, before ``end_us``) that falls between two
+    control ticks, or None. Computed, not listed: memory stays flat in the run length."""
     p, dt = world.csi_period_us, world.dt_us
     if p % dt == 0:
-        return []
-    return [t for t in range(0, end_us, p) if t % dt]
+        return None
+    i = -(-t_us // p)
+    while i * p < end_us:  # at most dt / gcd(p, dt) steps: instants on ticks recur with that period
+        if (i * p) % dt:
+            return i * p
+        i += 1
+    return None
 
 
 class Deliveries:
@@ -119,10 +125,11 @@ class Deliveries:
         self.due.append(at)
 
 
-def csi_between_ticks(env: Environment, world: World, deliveries: Deliveries, instants: list[int]):
+def csi_between_ticks(env: Environment, world: World, deliveries: Deliveries, end_us: int):
     """Measure and report at the CSI instants between ticks (the control process stops its
     stretches so that the relay has flown exactly the periods before each)."""
-    for t_us in instants:
+    t_us = next_off_tick(world, 0, end_us)
+    while t_us is not None:
         yield At(env, t_us - int(env.now), CSI)
         tick = t_us // world.dt_us
         t_s = t_us / US
@@ -134,6 +141,7 @@ def csi_between_ticks(env: Environment, world: World, deliveries: Deliveries, in
             period.deliver(world.state, t_s, csi, d, xy, received)
         else:
             deliveries.send(t_us, (t_s, csi, d, xy, received))
+        t_us = next_off_tick(world, t_us + 1, end_us)
 
 
 class PythonDecisions:
@@ -237,10 +245,8 @@ def control(
     cap = world.rows_capacity
     end_us = periods * dt_us
     deliveries = Deliveries(env, world)
-    instants = off_tick_instants(world, end_us)
-    if instants:
-        env.process(csi_between_ticks(env, world, deliveries, instants))
-    next_instant = 0  # index into instants
+    if next_off_tick(world, 0, end_us) is not None:
+        env.process(csi_between_ticks(env, world, deliveries, end_us))
     latency_us = world.latency_us
     # On-tick CSI instants repeat every lcm(CSI period, control period).
     on_tick_every = math.lcm(world.csi_period_us, dt_us) // dt_us
@@ -286,10 +292,9 @@ def control(
             if latency_us:
                 first = -(-(k + skip_csi) // on_tick_every) * on_tick_every
                 candidates.append(first * dt_us + latency_us)
-            while next_instant < len(instants) and instants[next_instant] < now:
-                next_instant += 1
-            if next_instant < len(instants):
-                candidates.append(instants[next_instant])
+            off_tick = next_off_tick(world, now, end_us)
+            if off_tick is not None:
+                candidates.append(off_tick)
             if candidates:
                 tick, rem = divmod(min(candidates), dt_us)
                 if rem == 0 and tick < limit:
