@@ -191,6 +191,17 @@ def metric_columns(metric: str) -> tuple[str, str]:
     return METRICS[metric]
 
 
+def check_table_options(strategies: list[str], metric: str, baseline: str | None) -> None:
+    """One line if the metric is unknown or the baseline is not among the strategies."""
+    metric_columns(metric)
+    if baseline is not None and baseline not in strategies:
+        from relaysim.errors import ScenarioError
+
+        raise ScenarioError(
+            f"--baseline {baseline!r} is not one of the strategies compared ({', '.join(strategies)})"
+        )
+
+
 def compare_table(
     out_dir: str | Path,
     scenario_name: str,
@@ -200,13 +211,9 @@ def compare_table(
     baseline: str | None = None,
 ) -> pd.DataFrame:
     """:func:`paired_table` for one scenario and these seeds, read from a results folder."""
-    from relaysim.errors import ScenarioError
     from relaysim.recorder import partition_value
 
-    if baseline is not None and baseline not in strategies:
-        raise ScenarioError(
-            f"--baseline {baseline!r} is not one of the strategies compared ({', '.join(strategies)})"
-        )
+    check_table_options(strategies, metric, baseline)
     trace_col = metric_columns(metric)[1]
     summary = read_table(out_dir, "summary")
     summary = summary[(summary.scenario == scenario_name) & summary.seed.isin(seeds)]
@@ -236,13 +243,9 @@ def compare(
 ) -> tuple[pd.DataFrame, Path]:
     """A paired comparison, run and tabulated: the table (see :func:`paired_table`) and where
     it was written (``OUT/compare/<scenario>.parquet``), as `relaysim compare` prints them."""
-    from relaysim.errors import ResultsError, ScenarioError
+    from relaysim.errors import ResultsError
 
-    metric_columns(metric)
-    if baseline is not None and baseline not in strategies:
-        raise ScenarioError(
-            f"--baseline {baseline!r} is not one of the strategies compared ({', '.join(strategies)})"
-        )
+    check_table_options(strategies, metric, baseline)  # before anything runs
     run_comparison(scenario, strategies, seeds, out_dir, jobs, progress, scheduler, connect_timeout_s)
     table = compare_table(out_dir, scenario.name, strategies, seeds, metric, baseline)
     path = Path(out_dir) / "compare" / f"{scenario.name}.parquet"

@@ -165,6 +165,8 @@ def record_row(
     relay: np.ndarray,
     links: np.ndarray,
     planned: float,
+    flow: float,
+    fair: float,
     trace_row: np.ndarray,
     link_rows: np.ndarray,
 ) -> None:
@@ -181,7 +183,7 @@ def record_row(
     trace_row[5] = sum_rate
     trace_row[6] = planned
     trace_row[7] = sum_h
-    trace_row[8], trace_row[9] = end_to_end(links)
+    trace_row[8], trace_row[9] = flow, fair  # end_to_end of the period, computed once by the caller
     rows = (H_TRUE, CSI_REP, RATE_TRUE, D_TRUE, AGE)
     for i in range(L.shape[1]):
         for c in range(5):

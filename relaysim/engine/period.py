@@ -124,7 +124,7 @@ def after_decision(st, tick, dx, dy, decided):
     if tick % st.every == 0:
         r = st.rows
         row = st.trace_out[r]
-        record_row(tick, t_s, st.relay, st.links, psi, row, st.links_out[r])
+        record_row(tick, t_s, st.relay, st.links, psi, flow, fair, row, st.links_out[r])
         info = st.info
         for c in range(info.shape[0]):
             row[TRACE_INFO_OFFSET + c] = info[c] if st.decided else math.nan

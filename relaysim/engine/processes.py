@@ -44,10 +44,6 @@ MOTION, CSI, DELIVERY, CONTROL = 1, 2, 3, 4
 US = 1_000_000
 
 
-def us(seconds: float) -> int:
-    return round(seconds * US)
-
-
 class At(Event):
     """An event that fires ``delay`` microseconds from now in the given phase."""
 

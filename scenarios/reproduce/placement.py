@@ -18,7 +18,7 @@ folder = "results/reproduce-placement"
 sweep = pd.read_parquet(f"{folder}/sweeps/baseline-placement.parquet")
 summary = load_results(folder).summary
 rows = []
-for name, g in summary.groupby("scenario"):
+for _, g in summary.groupby("scenario"):
     per_seed = g.pivot_table(index="seed", columns="strategy", values="mean_throughput_bps")
     gain = t_interval(100 * (per_seed["capf"] - per_seed["fixed"]) / per_seed["fixed"])
     point = sweep[sweep.run_id.isin(g.run_id)]  # the summary carries each run's sweep run id
