@@ -16,7 +16,8 @@ import numpy as np
 
 from relaysim.compiled import kernel
 from relaysim.strategy import KernelStrategy, StrategyContext
-from strategies.capf import H_FLOOR, INFO_KEYS, capf_decide, parse_angle_rule, resolve_delta_min
+
+from .capf import H_FLOOR, INFO_KEYS, capf_decide, parse_angle_rule, resolve_delta_min
 
 
 @kernel

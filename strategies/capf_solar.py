@@ -26,7 +26,8 @@ from relaysim import energy as E
 from relaysim.atmosphere import density_kgm3
 from relaysim.compiled import kernel
 from relaysim.strategy import ALTITUDE, SOC, SOLAR_W, StrategyContext
-from strategies.capf import INFO_KEYS, Capf, capf_decide
+
+from .capf import INFO_KEYS, Capf, capf_decide
 
 #: Codes recorded as ``info.policy``.
 POLICY_HOLD = 0  # hold the altitude

@@ -17,7 +17,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from strategies.planning import ModelBasedPlanner, Objective
+from .planning import ModelBasedPlanner, Objective
 
 
 class Ia(ModelBasedPlanner):

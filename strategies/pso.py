@@ -12,7 +12,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from strategies.planning import ModelBasedPlanner, Objective, clip_to_disk
+from .planning import ModelBasedPlanner, Objective, clip_to_disk
 
 
 class Pso(ModelBasedPlanner):

@@ -28,8 +28,9 @@ import numpy as np
 from scipy.optimize import minimize
 
 from relaysim.strategy import StrategyContext
-from strategies.fixed import FixedCruise
-from strategies.planning import OBJECTIVES, metric
+
+from .fixed import FixedCruise
+from .planning import OBJECTIVES, metric
 
 
 class StaticBest(FixedCruise):

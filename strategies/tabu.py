@@ -15,7 +15,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from strategies.planning import ModelBasedPlanner, Objective, clip_to_disk
+from .planning import ModelBasedPlanner, Objective, clip_to_disk
 
 _DIRS = np.array([(np.cos(a), np.sin(a)) for a in np.arange(8) * np.pi / 4])
 

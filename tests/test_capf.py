@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from strategies.capf import (
+from relaysim_strategies.capf import (
     RULE_ANGLE_KEEP,
     RULE_ANGLE_TURN,
     RULE_NO_FORCE,
@@ -15,7 +15,7 @@ from strategies.capf import (
     included_angle,
     synthetic_force,
 )
-from strategies.capf_game import CapfGame, game_weights
+from relaysim_strategies.capf_game import CapfGame, game_weights
 
 
 def test_synthetic_force_by_hand_eq8():

@@ -62,8 +62,8 @@ CHILD = textwrap.dedent("""
 def make_tree(root: Path) -> Path:
     """A copy of relaysim (and the built-in strategies) plus a two-module plugin package."""
     src = root / "src"
-    for package in ("relaysim", "strategies"):
-        shutil.copytree(ROOT / package, src / package, ignore=shutil.ignore_patterns("__pycache__"))
+    for package, name in (("relaysim", "relaysim"), ("strategies", "relaysim_strategies")):
+        shutil.copytree(ROOT / package, src / name, ignore=shutil.ignore_patterns("__pycache__"))
     plugin = src / "stale_plugin"
     plugin.mkdir()
     (plugin / "__init__.py").write_text("")

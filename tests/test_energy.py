@@ -285,7 +285,7 @@ def test_capf_solar_flies_at_its_margin_above_stall(tmp_path):
 
 
 def _capf_solar():
-    from strategies.capf_solar import CapfSolar
+    from relaysim_strategies.capf_solar import CapfSolar
 
     return CapfSolar()
 

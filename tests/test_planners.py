@@ -151,7 +151,7 @@ def test_planners_take_an_end_to_end_objective(name):
     from relaysim.bench import complexity_scenario
     from relaysim.engine.run import make_context
     from relaysim.testing import observations_for
-    from strategies.planning import Objective
+    from relaysim_strategies.planning import Objective
 
     s = complexity_scenario(2)
     obs = observations_for(s, 2, seed=1)[1]

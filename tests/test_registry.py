@@ -1,11 +1,14 @@
 """Strategy discovery: real and fake entry points, helpful errors, a real third-party package."""
 
 import importlib.metadata as md
+import json
 import os
 import shutil
 import subprocess
 import sys
+import sysconfig
 import tomllib
+import zipfile
 from pathlib import Path
 
 import pytest
@@ -39,7 +42,7 @@ def fake_entry_points(monkeypatch, *eps: md.EntryPoint):
 def test_builtins_are_found_through_entry_points():
     assert {"fixed", "capf", "capf-game"} <= set(registry.available())
     info = registry.info("capf")
-    assert info.target == "strategies.capf:Capf" and info.distribution == "relaysim"
+    assert info.target == "relaysim_strategies.capf:Capf" and info.distribution == "relaysim"
 
 
 def test_unknown_name_lists_the_installed_ones():
@@ -61,7 +64,7 @@ def test_import_failure_names_the_entry_point_and_the_cause(monkeypatch):
 def test_duplicate_names_warn_and_the_first_wins(monkeypatch):
     fake_entry_points(
         monkeypatch,
-        md.EntryPoint("capf", "strategies.capf:Capf", registry.GROUP),
+        md.EntryPoint("capf", "relaysim_strategies.capf:Capf", registry.GROUP),
         md.EntryPoint("capf", "other.mod:Capf", registry.GROUP),
     )
     with pytest.warns(RuntimeWarning, match="registered twice"):
@@ -77,13 +80,13 @@ def test_bad_parameters_are_a_load_error():
 
 
 def test_module_colon_class_names_work_without_registration():
-    assert registry.load("strategies.capf:Capf").name == "capf"
+    assert registry.load("relaysim_strategies.capf:Capf").name == "capf"
     with pytest.raises(StrategyLoadError, match="cannot load strategy 'nope.mod:X'"):
         registry.load("nope.mod:X")
 
 
 def test_importing_relaysim_loads_no_strategy():
-    code = "import relaysim, sys; print(any(m.startswith('strategies') for m in sys.modules))"
+    code = "import relaysim, sys; print(any(m.split('.')[0] in ('strategies', 'relaysim_strategies') for m in sys.modules))"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
 
@@ -145,3 +148,64 @@ def test_pip_installed_plugin_is_listed_and_runs(tmp_path, tiny_file):
     )
     assert ran.returncode == 0, ran.stderr
     assert (tmp_path / "out" / "trace" / "scenario=tiny" / "strategy=weakest-link").is_dir()
+
+
+BUILTINS = {"fixed", "capf", "capf-game", "capf-solar", "policy", "pso", "tabu", "rusa", "ia", "static-best"}
+
+LOAD_ALL = """
+import json, sys
+from relaysim import registry
+import relaysim, relaysim_strategies
+try:
+    import strategies
+except ModuleNotFoundError:
+    strategies = None
+loaded = {n: sys.modules[registry.load(n).__module__].__file__ for n in registry.available()}
+print(json.dumps([loaded, relaysim.__file__, relaysim_strategies.__file__, strategies is None]))
+"""
+
+
+@pytest.mark.slow
+def test_the_wheel_installs_the_strategies_as_relaysim_strategies(tmp_path):
+    """The built wheel has no top-level `strategies`: the folder is the package
+    relaysim_strategies, every built-in entry point names it, and they all load from it."""
+    subprocess.run(
+        [sys.executable, "-m", "pip", "wheel", "--quiet", "--no-deps", "-w", str(tmp_path / "w"), str(ROOT)],
+        check=True,
+        capture_output=True,
+        timeout=300,
+    )
+    (wheel,) = (tmp_path / "w").glob("relaysim-*.whl")
+    with zipfile.ZipFile(wheel) as z:
+        names = z.namelist()
+        (eps,) = [n for n in names if n.endswith(".dist-info/entry_points.txt")]
+        entry_points = z.read(eps).decode()
+    tops = {n.split("/")[0] for n in names}
+    assert {t for t in tops if not t.endswith(".dist-info")} == {"relaysim", "relaysim_strategies"}
+    assert "relaysim_strategies/planning.py" in names and "relaysim_strategies/__init__.py" in names
+    targets = dict(
+        line.split(" = ") for line in entry_points.partition("[relaysim.strategies]")[2].split("\n") if " = " in line
+    )
+    assert set(targets) == BUILTINS
+    for target in targets.values():
+        module = target.split(":")[0]
+        assert module.startswith("relaysim_strategies.") and module.replace(".", "/") + ".py" in names
+
+    # Installed alone (no .pth files, so not the editable checkout), every built-in loads from it.
+    site = tmp_path / "site"
+    subprocess.run(
+        [sys.executable, "-m", "pip", "install", "--quiet", "--no-deps", "--target", str(site), str(wheel)],
+        check=True,
+        capture_output=True,
+        timeout=300,
+    )
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(site), sysconfig.get_paths()["purelib"]])}
+    out = subprocess.run(
+        [sys.executable, "-S", "-c", LOAD_ALL], env=env, cwd=tmp_path, capture_output=True, text=True, timeout=300
+    )
+    assert out.returncode == 0, out.stderr[-2000:]
+    loaded, relaysim_file, strategies_file, no_strategies = json.loads(out.stdout.strip().splitlines()[-1])
+    assert no_strategies  # no top-level `strategies` anywhere on the path
+    assert set(loaded) == BUILTINS
+    for path in [*loaded.values(), relaysim_file, strategies_file]:
+        assert Path(path).is_relative_to(site), path

@@ -8,9 +8,9 @@ import pytest
 from relaysim.engine import simulate
 from relaysim.results import load_results
 from relaysim.testing import check_strategy
-from strategies.capf import Capf
-from strategies.capf_game import CapfGame
-from strategies.fixed import FixedCruise, orbit_direction
+from relaysim_strategies.capf import Capf
+from relaysim_strategies.capf_game import CapfGame
+from relaysim_strategies.fixed import FixedCruise, orbit_direction
 
 
 @pytest.mark.parametrize("cls", [FixedCruise, Capf, CapfGame])
