@@ -6,13 +6,17 @@ The heading is exactly CAPF's (Algorithm 1). On top, every control period:
 * **speed**: the airspeed of least power at the current altitude, but never below
   ``stall_margin`` times the stall speed (a high-aspect-ratio airframe reaches its least power
   near CL_max, so the margin usually decides);
-* **altitude**: when the battery is nearly full (state of charge at least ``soc_full``) and the
-  sun gives more than level flight needs, climb with that surplus (store it as height, up to
-  the airframe's ceiling); when the sun gives less than level flight needs (evening, night,
-  morning), glide with the motors off down to the airframe's lowest altitude and hold it there.
+* **altitude**: when the battery no longer takes charge freely (state of charge at least
+  ``soc_full``: by default the battery's taper onset, ``battery.taper_soc``, above which it
+  accepts an exponentially falling fraction of what it is offered) and the sun gives more than
+  level flight needs, climb with that surplus (store it as height, up to the airframe's
+  ceiling); when the sun gives less than level flight needs (evening, night, morning), glide
+  with the motors off down to the airframe's lowest altitude and hold it there.
 
-Thresholds and powers come from the scenario's airframe (``ctx.energy``); the engine enforces
-every limit (stall, maximum speed, power, altitude band) whatever is commanded.
+Thresholds and powers come from the scenario's airframe and battery (``ctx.energy``: the packed
+constants the engine itself uses, so the policy's threshold is the battery model's own taper
+onset, not a second number); the engine enforces every limit (stall, maximum speed, power,
+altitude band) whatever is commanded.
 """
 
 from __future__ import annotations
@@ -31,7 +35,7 @@ from .capf import INFO_KEYS, Capf, capf_decide
 
 #: Codes recorded as ``info.policy``.
 POLICY_HOLD = 0  # hold the altitude
-POLICY_CLIMB = 1  # battery nearly full and a solar surplus: store it as height
+POLICY_CLIMB = 1  # the battery past its taper onset and a solar surplus: store it as height
 POLICY_GLIDE = 2  # the sun gives less than level flight needs: glide down (motors off)
 
 #: Slots of the policy's constants, after CAPF's parameters.
@@ -98,14 +102,19 @@ class CapfSolar(Capf):
         delta_min_deg: float | None = None,
         angle_rule: str = ">=",
         stall_margin: float = 1.1,
-        soc_full: float = 0.95,
+        soc_full: float | None = None,
     ) -> None:
+        """``soc_full``: the state of charge from which surplus sun is stored as height; None
+        (the default) takes the battery's taper onset from the scenario at setup."""
         super().__init__(delta_min_deg, angle_rule)
         if not (1.0 <= stall_margin <= 3.0):
             raise ValueError(f"stall_margin must be in [1, 3], got {stall_margin}")
-        if not (0.0 < soc_full <= 1.0):
-            raise ValueError(f"soc_full must be in (0, 1], got {soc_full}")
-        self.stall_margin, self.soc_full = float(stall_margin), float(soc_full)
+        if soc_full is not None and not (0.0 < soc_full <= 1.0):
+            raise ValueError(
+                f"soc_full must be in (0, 1] or null (the battery's taper onset), got {soc_full}"
+            )
+        self.stall_margin = float(stall_margin)
+        self.soc_full = None if soc_full is None else float(soc_full)
 
     def setup(self, ctx: StrategyContext) -> np.ndarray:
         if ctx.energy is None:
@@ -116,6 +125,7 @@ class CapfSolar(Capf):
         c = ctx.energy.constants
         own = np.zeros(N_POLICY)
         own[[KA, KB, KSTALL, WEIGHT, ETA, LOADS]] = c[[E.KA, E.KB, E.KSTALL, E.WEIGHT, E.ETA, E.P_LOADS]]
-        own[MARGIN], own[SOC_FULL], own[Z_MIN] = self.stall_margin, self.soc_full, c[E.Z_MIN]
+        own[MARGIN], own[Z_MIN] = self.stall_margin, c[E.Z_MIN]
+        own[SOC_FULL] = c[E.TAPER] if self.soc_full is None else self.soc_full
         j = 3 + len(capf) - 2
         return np.concatenate((capf[:2], [float(j)], capf[2:], own))

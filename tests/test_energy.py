@@ -256,10 +256,11 @@ def test_energy_on_but_never_binding_leaves_the_paper_throughput_unchanged(tmp_p
 
 @pytest.mark.parametrize("strategy", ["capf", "capf-solar"])
 def test_event_and_fused_modes_are_identical_with_energy_on(tmp_path, strategy):
-    # Summer afternoon into the evening with a nearly full battery: capf-solar climbs, then
-    # glides as the sun sinks; 0.5 s control periods to cover hours in few periods.
+    # Summer afternoon into the evening with a battery just below its taper onset (0.9):
+    # capf-solar holds, climbs once the battery reaches the onset, then glides as the sun sinks;
+    # 0.5 s control periods to cover hours in few periods.
     over = ["site.latitude_deg=40", "site.longitude_deg=0", "start_utc=2026-06-21T16:30:00Z",
-            "control_period_s=0.5", "energy.battery.initial_soc=0.94", "relay.altitude_m=22000",
+            "control_period_s=0.5", "energy.battery.initial_soc=0.89", "relay.altitude_m=22000",
             "record.every_periods=3", "csi.latency_s=1.0"]  # fmt: skip
     s = scenario(*over, periods=20_000)
     out = {}
