@@ -5,14 +5,26 @@
     def test_my_planner_honours_the_contract():
         check_strategy(MyPlanner, params={"gain": 2.0})
 
-It builds the strategy, resets it on a small three-UAV scenario, feeds it observations in
-varied geometries (including a node directly below the relay, and stale reports), and checks
-what the engine relies on: a ``name``, a :class:`~relaysim.strategy.Decision` with a finite,
-non-zero, two-component heading, info keys that stay fixed and values that are numbers,
-observation arrays left untouched, the same decisions for the same seed, and a short real run.
-A strategy with a compiled kernel (``fused()``) runs in both modes, which must give identical
-traces, and its kernel must honour the fused contract.
-It raises ``AssertionError`` listing every problem found.
+It builds the strategy and checks it on a small three-UAV scenario twice: with the energy model
+off (the paper's massless point) and on (the solar-powered relay; only this variant for a
+strategy that declares ``needs_energy = True``). In each, it resets the strategy and feeds it
+observations in varied geometries (including a node directly below the relay, and stale
+reports) that carry the relay's energy state (varied altitudes, speeds, states of charge, sun
+and power when the model is on), and checks what the engine relies on: a ``name``, a
+:class:`~relaysim.strategy.Decision` with a finite, non-zero, two-component heading, speed,
+climb and target-altitude commands that are numbers or None, info keys that stay fixed and
+values that are numbers, observation arrays left untouched, and a short real run.
+
+Two paths must give the *whole* decision alike, bit for bit (NaN equal to NaN): the heading,
+the three commands (None counted as NaN, as the engine takes it) and every info value, not only
+the keys. They are two fresh instances reset with the same seed (so the strategy is
+reproducible), and, for a strategy with a compiled kernel (``fused()``), ``decide()`` against
+the kernel called as fused mode calls it (commands filled with NaN before every call) on a
+second instance. Such a strategy's short run is made in both modes too, which must give
+identical traces. Info values that time the machine, not the decision (wall time), cannot
+repeat: a strategy names those keys in a class attribute ``wall_clock_info`` (a tuple of keys)
+and they are checked to be numbers but never compared. It raises ``AssertionError`` listing
+every problem found.
 """
 
 from __future__ import annotations
@@ -26,13 +38,24 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from relaysim.engine.run import make_context, simulate_with, wants_oracle, with_run_settings
+from relaysim import energy as E
+from relaysim.atmosphere import pressure_pa
+from relaysim.engine.processes import _commands
+from relaysim.engine.run import (
+    build_world,
+    energy_model,
+    make_context,
+    simulate_with,
+    wants_oracle,
+    with_run_settings,
+)
 from relaysim.engine.world import World
 from relaysim.errors import RelaysimError
 from relaysim.loading import scenario_from_dict
 from relaysim.results import load_results
 from relaysim.scenario import Scenario
-from relaysim.strategy import Decision, Observation, info_number
+from relaysim.strategy import ENERGY_FIELDS, Decision, Observation, info_number, takes_controls
+from relaysim.sun import beam_wm2, extraterrestrial_wm2
 
 CHECK_SCENARIO: dict[str, Any] = {
     "name": "check-strategy",
@@ -68,6 +91,16 @@ CHECK_SCENARIO: dict[str, Any] = {
         },
     ],
 }
+#: What the energy-on variant adds to CHECK_SCENARIO: the energy model's defaults, at noon of
+#: the summer solstice at 40 N (with the default full battery, so a solar policy has a surplus).
+CHECK_ENERGY: dict[str, Any] = {
+    "energy": {},
+    "site": {"latitude_deg": 40.0, "longitude_deg": 0.0},
+    "start_utc": "2026-06-21T12:00:00Z",
+}
+
+#: The fields of a decision compared between two paths, before the info values.
+DECISION_FIELDS = ("heading[0]", "heading[1]", "speed_mps", "climb_mps", "target_altitude_m")
 
 
 def check_strategy(
@@ -77,25 +110,39 @@ def check_strategy(
     observations: int = 200,
     run: bool = True,
     scenario: Scenario | None = None,
+    energy: bool | None = None,
 ) -> None:
     """Check that ``factory(**params)`` honours the strategy contract; raise AssertionError
-    listing every problem."""
+    listing every problem.
+
+    ``energy``: None checks with the energy model off and on (on only for a strategy with
+    ``needs_energy = True``); True or False checks that variant only. ``scenario``: check on
+    that scenario only, instead of the built-in ones (then ``energy`` must be None).
+    """
     params = dict(params or {})
     problems: list[str] = []
-    s = scenario or scenario_from_dict(copy.deepcopy(CHECK_SCENARIO))
     name = getattr(factory, "name", None)
     if not isinstance(name, str) or not name:
         problems.append("the strategy class needs a non-empty string class attribute 'name'")
-    first = _decisions(factory, params, s, observations, problems)
-    if not problems:
-        again = _decisions(factory, params, s, observations, [])
-        if not _same(first, again):
-            problems.append(
-                "two fresh instances reset with the same seed decided differently "
-                "(use ctx.rng, not global random state)"
-            )
-    if run and not problems:
-        _short_run(factory, params, s, problems)
+    needs = getattr(factory, "needs_energy", False) is True
+    if scenario is not None and energy is not None:
+        raise ValueError("check_strategy: give scenario= or energy=, not both")
+    if problems:
+        variants = []
+    elif scenario is not None:
+        variants = [scenario]
+    elif energy is False and needs:
+        variants = []
+        problems.append("it declares needs_energy = True, so it cannot be checked with energy=False")
+    else:
+        wanted = (True,) if needs or energy else (False, True) if energy is None else (False,)
+        variants = [check_scenario(on) for on in wanted]
+    for s in variants:
+        label = f"with the energy model {'off' if s.energy is None else 'on'}: "
+        if needs and s.energy is None:
+            problems.append(label + "it declares needs_energy = True but the scenario has no energy model")
+            continue
+        problems += [label + p for p in _check_on(factory, params, s, observations, run)]
     if problems:
         raise AssertionError(
             f"{getattr(factory, '__name__', factory)!s} breaks the strategy "
@@ -103,12 +150,52 @@ def check_strategy(
         )
 
 
+def check_scenario(energy: bool) -> Scenario:
+    """The kit's scenario: CHECK_SCENARIO, with CHECK_ENERGY when ``energy``."""
+    doc = copy.deepcopy(CHECK_SCENARIO)
+    if energy:
+        doc.update(copy.deepcopy(CHECK_ENERGY))
+    return scenario_from_dict(doc)
+
+
+def _check_on(factory, params, s: Scenario, count: int, run: bool) -> list[str]:
+    """Every problem found on one scenario."""
+    problems: list[str] = []
+    obs = observations_for(s, count)
+    first = _decisions(factory, params, s, obs, problems)
+    if problems:
+        return problems
+    again = _decisions(factory, params, s, obs, [])
+    unrepeatable = {f"info[{key!r}]" for key in _wall_clock_info(factory)}
+    differs = _difference(first, again, "the first instance", "the second", unrepeatable)
+    if differs:
+        problems.append(
+            f"two fresh instances reset with the same seed decided differently ({differs}; "
+            "use ctx.rng, not global random state)"
+        )
+    if not problems and callable(getattr(factory(**params), "fused", None)):
+        fused = _kernel_decisions(factory, params, s, obs, problems)
+        differs = (
+            None if fused is None else _difference(first, fused, "decide()", "the fused kernel", unrepeatable)
+        )
+        if differs:
+            problems.append(
+                f"fused() and decide() disagree ({differs}); make decide() call the fused kernel "
+                "(see KernelStrategy)"
+            )
+    if run and not problems:
+        _short_run(factory, params, s, problems)
+    return problems
+
+
 def observations_for(scenario: Scenario, count: int, seed: int = 0) -> list[Observation]:
-    """Plausible observations: nodes on their paths, relay near the start, noisy CSI."""
+    """Plausible observations: nodes on their paths, relay near the start, noisy CSI, and the
+    relay's energy state (:func:`energy_states`)."""
     world = World(scenario)
     rng = np.random.default_rng(seed)
     n = world.n_links
     table = scenario.rate_table
+    states = energy_states(scenario, count, seed)
     out = []
     for k in range(count):
         t = float(rng.uniform(0, 3000))
@@ -122,11 +209,48 @@ def observations_for(scenario: Scenario, count: int, seed: int = 0) -> list[Obse
         rates = table.rate(csi) * (world.channel.distances(relay, xy) <= world.channel.range_m)
         csi_time = t - rng.uniform(0, 1, n) * (k % 3)
         prev = math.nan if k == 0 else float(rates.sum() + rng.integers(-2, 3))
-        out.append(Observation(k, t, relay, heading, xy, csi, csi_time, rates, float(rates.sum()), prev))
+        out.append(
+            Observation(k, t, relay, heading, xy, csi, csi_time, rates, float(rates.sum()), prev, states[k])
+        )
     return out
 
 
-def _decisions(factory, params, s: Scenario, count: int, problems: list[str]) -> list:
+def energy_states(scenario: Scenario, count: int, seed: int = 0) -> np.ndarray:
+    """(count, 6) plausible values of ``Observation.energy`` (fields ENERGY_FIELDS).
+
+    Without the energy model, as the engine gives them: the scenario's altitude and speed, the
+    rest NaN. With it (assumed, not flown): altitudes across the airframe's band (its bottom and
+    top included), airspeeds from the stall speed there to the maximum, states of charge in
+    [0, 1] (every fourth one full), the sun from 20 degrees below the horizon to 75 above, the
+    panels' power as clear-sky beam on a panel tilted up to about 30 degrees off the sun's
+    horizontal share (none below the horizon), and the electrical power of flying that speed
+    with a climb rate of -1..1 m/s in a bank of up to 20 degrees.
+    """
+    r = scenario.relay
+    out = np.full((count, len(ENERGY_FIELDS)), np.nan)
+    out[:, 0], out[:, 1] = r.altitude_m, r.speed_mps
+    model = energy_model(scenario)
+    if model is None:
+        return out
+    c, a = model.constants, model.airframe
+    rng = np.random.default_rng([seed, 1])  # not the geometry's stream: those stay as they were
+    for k in range(count):
+        z = rng.uniform(a.min_altitude_m, a.max_altitude_m)
+        if k % 7 in (2, 3):  # the bottom and the top of the band
+            z = a.min_altitude_m if k % 7 == 2 else a.max_altitude_m
+        v = rng.uniform(model.stall_speed(z), a.max_speed_mps)
+        soc = 1.0 if k % 4 == 0 else rng.uniform(0.0, 1.0)
+        elevation = rng.uniform(-20.0, 75.0)
+        up = math.sin(math.radians(elevation))
+        beam = beam_wm2(up, pressure_pa(z), extraterrestrial_wm2(c[E.S0]))
+        solar = c[E.K_PANEL] * beam * max(0.0, up) * rng.uniform(0.85, 1.0)
+        electrical = model.electrical_power(v, z, rng.uniform(-1.0, 1.0), rng.uniform(-20.0, 20.0))
+        out[k] = z, v, soc, solar, electrical, elevation
+    return out
+
+
+def _decisions(factory, params, s: Scenario, observations: list[Observation], problems: list[str]) -> list:
+    """decide()'s decisions on ``observations`` (records, :func:`_record`) from a fresh instance."""
     try:
         strategy = factory(**params)
     except Exception as exc:  # noqa: BLE001
@@ -145,8 +269,8 @@ def _decisions(factory, params, s: Scenario, count: int, problems: list[str]) ->
         return []
     decisions = []
     keys = None
-    for obs in observations_for(s, count):
-        before = [np.array(a, copy=True) for a in obs[2:8]]
+    for obs in observations:
+        before = [np.array(a, copy=True) for a in obs[2:8]] + [np.array(obs.energy, copy=True)]
         try:
             d = strategy.decide(obs)
         except Exception as exc:  # noqa: BLE001
@@ -156,7 +280,7 @@ def _decisions(factory, params, s: Scenario, count: int, problems: list[str]) ->
         if problem:
             problems.append(f"{problem} (observation {obs.tick})")
             break
-        if any(not np.array_equal(b, a, equal_nan=True) for b, a in zip(before, obs[2:8], strict=True)):
+        if _written(before, obs):
             problems.append(f"decide() wrote into the observation's arrays (observation {obs.tick})")
             break
         if keys is None:
@@ -164,8 +288,14 @@ def _decisions(factory, params, s: Scenario, count: int, problems: list[str]) ->
         elif tuple(d.info) != keys:
             problems.append(f"info keys changed from {keys} to {tuple(d.info)}; they must stay fixed")
             break
-        decisions.append((tuple(map(float, d.heading)), dict(d.info)))
+        decisions.append(_record(d))
     return decisions
+
+
+def _written(before: list[np.ndarray], obs: Observation) -> bool:
+    """Whether an observation's arrays (energy last) differ from their copies ``before``."""
+    after = [*obs[2:8], obs.energy]
+    return any(not np.array_equal(b, a, equal_nan=True) for b, a in zip(before, after, strict=True))
 
 
 def _decision_problem(d: Any) -> str | None:
@@ -176,6 +306,10 @@ def _decision_problem(d: Any) -> str | None:
     hx, hy = map(float, d.heading)
     if not (math.isfinite(hx) and math.isfinite(hy)) or (hx == 0 and hy == 0):
         return f"Decision.heading ({hx}, {hy}) is not finite and non-zero"
+    try:
+        _commands(d.speed_mps, d.climb_mps, d.target_altitude_m)
+    except TypeError as exc:
+        return str(exc)
     if not isinstance(d.info, Mapping):
         return f"Decision.info is a {type(d.info).__name__}, not a mapping"
     for key, value in d.info.items():
@@ -188,11 +322,92 @@ def _decision_problem(d: Any) -> str | None:
     return None
 
 
-def _same(a: list, b: list) -> bool:
-    return len(a) == len(b) and all(
-        np.allclose(x[0], y[0], rtol=0, atol=0, equal_nan=True) and x[1].keys() == y[1].keys()
-        for x, y in zip(a, b, strict=True)
-    )
+def _record(d: Decision) -> dict[str, float]:
+    """A (checked) decision as the floats the engine takes: heading, commands (None: NaN, hold)
+    and info values, named as in DECISION_FIELDS and ``info['key']``."""
+    values = (*map(float, d.heading), *_commands(d.speed_mps, d.climb_mps, d.target_altitude_m))
+    record = dict(zip(DECISION_FIELDS, values, strict=True))
+    record.update({f"info[{key!r}]": info_number(key, value) for key, value in d.info.items()})
+    return record
+
+
+def _kernel_decisions(factory, params, s: Scenario, observations: list[Observation], problems: list[str]):
+    """The decisions of a fresh instance's fused() kernel on ``observations``, called as fused
+    mode calls it (the kernel's state, params and info, kept between calls; the commands NaN
+    before every call), as records (:func:`_record`); None after a problem."""
+    strategy = factory(**params)
+    name = str(getattr(factory, "name", "") or getattr(factory, "__name__", "strategy"))
+    try:
+        strategy.reset(make_context(s, oracle=wants_oracle(factory)))
+    except Exception as exc:  # noqa: BLE001
+        problems.append(f"reset(ctx) raised {type(exc).__name__}: {exc}")
+        return None
+    try:
+        build_world(s, strategy, name, "fused")  # what a run checks of fused() (one line each)
+        fused = strategy.fused()
+    except RelaysimError as exc:
+        problems.append(str(exc))
+        return None
+    except Exception as exc:  # noqa: BLE001
+        problems.append(f"fused() raised {type(exc).__name__}: {exc}")
+        return None
+    kernel, info, keys = fused.kernel, fused.info.array, tuple(fused.info)
+    kparams = np.ascontiguousarray(fused.params, dtype=np.float64)
+    controls = takes_controls(kernel)
+    command = np.full(3, np.nan)
+    decisions = []
+    for obs in observations:
+        _, t, xy, h, node, csi, csi_time, rates, psi, prev, energy = obs
+        before = [np.array(a, copy=True) for a in obs[2:8]] + [np.array(energy, copy=True)]
+        command[:] = np.nan
+        try:
+            if controls:
+                dx, dy = kernel(
+                    t, xy, h, node, csi, csi_time, rates, psi, prev, kparams, info, energy, command
+                )
+            else:
+                dx, dy = kernel(t, xy, h, node, csi, csi_time, rates, psi, prev, kparams, info)
+        except Exception as exc:  # noqa: BLE001
+            problems.append(f"the fused kernel raised {type(exc).__name__}: {exc} (observation {obs.tick})")
+            return None
+        if _written(before, obs):
+            problems.append(f"the fused kernel wrote into the observation's arrays (observation {obs.tick})")
+            return None
+        record = dict(zip(DECISION_FIELDS, (float(dx), float(dy), *map(float, command)), strict=True))
+        record.update({f"info[{key!r}]": float(x) for key, x in zip(keys, info, strict=True)})
+        decisions.append(record)
+    return decisions
+
+
+def _identical(a: float, b: float) -> bool:
+    """Bit for bit, except that every NaN is the same (so 0.0 and -0.0 differ)."""
+    if a != a:
+        return b != b
+    return a == b and math.copysign(1.0, a) == math.copysign(1.0, b)
+
+
+def _wall_clock_info(factory) -> tuple[str, ...]:
+    """The info keys a strategy declares as wall-clock measurements (``wall_clock_info``)."""
+    cls = factory if isinstance(factory, type) else type(factory)
+    keys = getattr(cls, "wall_clock_info", ())
+    return tuple(keys) if isinstance(keys, tuple | list) and all(isinstance(k, str) for k in keys) else ()
+
+
+def _difference(a: list[dict], b: list[dict], first: str, second: str, skip=frozenset()) -> str | None:
+    """Where two paths' decision records first differ (``first`` and ``second`` naming them;
+    fields in ``skip`` not compared), or None when they are identical."""
+    for k, (x, y) in enumerate(zip(a, b, strict=False)):  # lengths: below
+        if list(x) != list(y):
+            return (
+                f"at observation {k} {first} gives the fields {list(x)[len(DECISION_FIELDS) :]} "
+                f"and {second} {list(y)[len(DECISION_FIELDS) :]}"
+            )
+        for key, value in x.items():
+            if key not in skip and not _identical(value, y[key]):
+                return f"at observation {k} {key} is {value!r} from {first} and {y[key]!r} from {second}"
+    if len(a) != len(b):
+        return f"{first} made {len(a)} decisions and {second} {len(b)}"
+    return None
 
 
 def _short_run(factory, params, s: Scenario, problems: list[str]) -> None:

@@ -91,6 +91,7 @@ class ModelBasedPlanner:
     """
 
     name: ClassVar[str] = "planner"
+    wall_clock_info: ClassVar[tuple[str, ...]] = ("decision_s",)  # timing: not repeatable (testing.py)
 
     def __init__(
         self,
