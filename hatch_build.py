@@ -58,7 +58,10 @@ class EditableStrategies(BuildHookInterface):
         (self._tmp / f"{MODULE}.py").write_text(FINDER.format(package=PACKAGE, folder=folder))
         (self._tmp / f"{MODULE}.pth").write_text(f"import {MODULE}\n")
         build_data["force_include_editable"].update(
-            {str(self._tmp / f"{MODULE}.py"): f"{MODULE}.py", str(self._tmp / f"{MODULE}.pth"): f"{MODULE}.pth"}
+            {
+                str(self._tmp / f"{MODULE}.py"): f"{MODULE}.py",
+                str(self._tmp / f"{MODULE}.pth"): f"{MODULE}.pth",
+            }
         )
 
     def finalize(self, version: str, build_data: dict[str, Any], artifact_path: str) -> None:

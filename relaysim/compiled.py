@@ -11,14 +11,25 @@ the sources it can depend on:
 
     <root>/relaysim-<version>-<hash of numba's version and every relaysim source>/
         relaysim/                      relaysim's own kernels
-        <package>-<hash of the package's sources>/   a plugin's kernels, per top-level package
+        <package>-<hash>/              a plugin's kernels: the hash of its top-level package's
+                                       sources and of the sources of every other package whose
+                                       kernels they use
 
 ``<root>`` is ``$NUMBA_CACHE_DIR/relaysim`` when ``NUMBA_CACHE_DIR`` is set, else
 ``$XDG_CACHE_HOME/relaysim`` (``~/.cache/relaysim``). A change to relaysim starts a fresh
 folder for everything; a change to any module of a plugin's top-level package starts a fresh
-folder for that package. ``relaysim cache`` shows the folders, ``relaysim cache clear`` empties
-the root. numba writes its cache files through unique temporary names and renames them into
-place, so processes starting together on a cold cache do not race.
+folder for that package and for every package whose kernels use its kernels.
+
+Which other packages' kernels a kernel uses is recorded when it is decorated, from what its
+module has bound by then: every relaysim kernel among the module's globals (and its closure),
+and every module of a package that has relaysim kernels, each with what it uses in turn. So a
+kernel must be able to see the other packages' kernels it calls when it is defined: import them
+at the top of its module, as usual. numba's own key (the kernel's file) covers the rest. See
+docs/design.md for why this, and not a scan of the import statements.
+
+``relaysim cache`` shows the folders, ``relaysim cache clear`` empties the root. numba writes
+its cache files through unique temporary names and renames them into place, so processes
+starting together on a cold cache do not race.
 """
 
 from __future__ import annotations
@@ -34,9 +45,11 @@ from contextlib import contextmanager
 from dataclasses import dataclass
 from functools import cache
 from pathlib import Path
+from types import ModuleType
 from typing import Any
 
 import numba
+from numba.core.dispatcher import Dispatcher
 
 from relaysim import __version__
 
@@ -95,21 +108,103 @@ def framework_folder() -> Path:
 
 
 @cache
-def _package_folder(top: str) -> Path:
+def _package_digest(top: str) -> str | None:
+    """The hash of every source of the top-level package (or module) ``top``; None when it has
+    no source files to hash."""
+    try:
+        spec = importlib.util.find_spec(top)
+    except (ImportError, ValueError):
+        return None
+    if spec is None:
+        return None
+    if spec.submodule_search_locations:  # a package (a namespace package may have several)
+        paths = [p for folder in spec.submodule_search_locations for p in _sources(Path(folder))]
+    elif spec.origin and Path(spec.origin).is_file():
+        paths = [Path(spec.origin)]
+    else:
+        return None
+    return _hash_sources(paths, top) if paths else None
+
+
+@cache
+def _package_folder(top: str, uses: frozenset[str] = frozenset()) -> Path:
+    """The folder of the kernels of package ``top`` that use the kernels of the packages
+    ``uses`` (other than ``top`` and relaysim)."""
     if top == "relaysim":
         return framework_folder() / "relaysim"
-    spec = importlib.util.find_spec(top)
-    origin = Path(spec.origin) if spec is not None and spec.origin else None
-    if origin is None or not origin.exists():
+    own = _package_digest(top)
+    if own is None:
         return framework_folder() / f"{top}-unhashed"
-    paths = _sources(origin.parent) if origin.name == "__init__.py" else [origin]
-    return framework_folder() / f"{top}-{_hash_sources(paths, top)}"
+    if not uses:
+        return framework_folder() / f"{top}-{own}"
+    digest = hashlib.sha256(own.encode())
+    for name in sorted(uses):
+        digest.update(f"\0{name}\0{_package_digest(name) or 'unhashed'}".encode())
+    return framework_folder() / f"{top}-{digest.hexdigest()[:16]}"
 
 
 def cache_folder(module: str) -> Path:
-    """Where the kernels of ``module`` are cached: a folder keyed on the sources of its whole
-    top-level package (and on relaysim's)."""
-    return _package_folder(module.split(".")[0])
+    """Where the kernels of ``module`` that use no other package's kernels are cached: a folder
+    keyed on the sources of its whole top-level package (and on relaysim's)."""
+    return _package_folder(_top(module))
+
+
+def _top(module: str) -> str:
+    return module.partition(".")[0]
+
+
+#: The other packages whose kernels each top-level package's kernels use (recorded so far), for
+#: every package that has relaysim kernels.
+_PACKAGE_USES: dict[str, set[str]] = {}
+
+#: The attribute recording, on each dispatcher :func:`kernel` and :func:`step` make, the other
+#: packages whose kernels it uses, and the attribute with its cache folder.
+_USES = "_relaysim_uses"
+_FOLDER = "_relaysim_cache_folder"
+
+
+def _kernel_uses(fn: Callable[..., Any]) -> frozenset[str]:
+    """The other packages (not ``fn``'s own, not relaysim) whose kernels ``fn`` can call, as far
+    as its module has bound them now: relaysim kernels among its globals and closure, and modules
+    of packages that have relaysim kernels, each with the packages those use in turn."""
+    own = _top(fn.__module__)
+    cells = [c.cell_contents for c in (getattr(fn, "__closure__", None) or ()) if _has_contents(c)]
+    found: set[str] = set()
+    for value in [*list(getattr(fn, "__globals__", {}).values()), *cells]:
+        if isinstance(value, ModuleType):
+            package = _top(value.__name__)
+            if package in _PACKAGE_USES:
+                found |= {package, *_PACKAGE_USES[package]}
+        elif isinstance(value, Dispatcher) and _USES in value.__dict__:
+            found |= {_top(value.py_func.__module__), *value.__dict__[_USES]}
+    return frozenset(found - {own, "relaysim"})
+
+
+def _has_contents(cell) -> bool:
+    try:
+        cell.cell_contents  # noqa: B018 - an empty cell raises
+    except ValueError:
+        return False
+    return True
+
+
+def _compile(fn: Callable[..., Any], **options: Any) -> Any:
+    """``fn`` compiled with numba's disk cache in the folder of its package and of the packages
+    whose kernels it uses; what it uses is recorded on the dispatcher for its callers."""
+    top, uses = _top(fn.__module__), _kernel_uses(fn)
+    folder = _package_folder(top, uses)
+    with _numba_cache_dir(folder):
+        dispatcher = numba.njit(cache=True, nogil=True, **options)(fn)
+    dispatcher.__dict__[_USES] = uses
+    dispatcher.__dict__[_FOLDER] = folder
+    _PACKAGE_USES.setdefault(top, set()).update(uses)
+    return dispatcher
+
+
+def kernel_folder(dispatcher: Any) -> Path | None:
+    """The cache folder :func:`kernel` or :func:`step` chose for ``dispatcher``; None for a
+    function they did not compile."""
+    return getattr(dispatcher, "__dict__", {}).get(_FOLDER) if isinstance(dispatcher, Dispatcher) else None
 
 
 @contextmanager
@@ -130,16 +225,15 @@ def kernel(fn: Callable[..., Any]) -> Any:
     in the folder of its package (see the module docstring).
 
     Decorate every compiled function a strategy's decision kernel reaches with it, so a change
-    to any module of the plugin's package is seen. Define kernels at module level."""
-    with _numba_cache_dir(cache_folder(fn.__module__)):
-        return numba.njit(cache=True, nogil=True, inline="always")(fn)
+    to any module of the plugin's package is seen. Define kernels at module level, after the
+    imports of the other packages' kernels they call (so that their sources key the cache too)."""
+    return _compile(fn, inline="always")
 
 
 def step(fn: Callable[..., Any]) -> Any:
     """Compile an engine step: like :func:`kernel` but not inlined (it is called from Python
     and from the compiled loops; inlining it would only grow them)."""
-    with _numba_cache_dir(cache_folder(fn.__module__)):
-        return numba.njit(cache=True, nogil=True)(fn)
+    return _compile(fn)
 
 
 def bind(dispatcher, *example_args):

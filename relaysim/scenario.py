@@ -415,8 +415,23 @@ class Scenario(_Model):
         return json.dumps(self.model_dump(mode="json"), sort_keys=True, separators=(",", ":"))
 
     @property
-    def config_hash(self) -> str:
+    def document_hash(self) -> str:
+        """The hash of the whole scenario document (name, strategy, seed and all)."""
         return hashlib.sha256(self.to_json().encode()).hexdigest()[:16]
+
+    @property
+    def config_hash(self) -> str:
+        """The configuration of a run of this scenario's strategy (:mod:`relaysim.identity`)."""
+        from relaysim.identity import config_hash
+
+        return config_hash(self.model_dump(mode="json"), self.strategy)
+
+    @property
+    def model_hash(self) -> str:
+        """The model, without any strategy's parameters (:mod:`relaysim.identity`)."""
+        from relaysim.identity import model_hash
+
+        return model_hash(self.model_dump(mode="json"))
 
     def resolved(self) -> dict[str, Any]:
         """The scenario with every default filled in and the derived values it implies."""
@@ -433,6 +448,7 @@ class Scenario(_Model):
                 "rates_bps": table.rates_bps.tolist(),
                 "duration_s": self.duration.control_periods * self.control_period_s,
                 "config_hash": self.config_hash,
+                "model_hash": self.model_hash,
                 **({"energy": self._energy_derived()} if self.energy is not None else {}),
             },
         }

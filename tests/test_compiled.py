@@ -153,6 +153,7 @@ def test_plugin_folders_are_keyed_on_the_whole_package(tmp_path, monkeypatch):
     monkeypatch.syspath_prepend(str(tmp_path))
     before = compiled._package_folder("keyed_pkg")
     (pkg / "helpers.py").write_text("X = 2\n")
+    compiled._package_digest.cache_clear()
     compiled._package_folder.cache_clear()
     after = compiled._package_folder("keyed_pkg")
     assert before != after and before.parent == after.parent == compiled.framework_folder()
@@ -179,3 +180,134 @@ def test_cache_command_shows_and_clears(tmp_path):
     assert cleared.returncode == 0 and "cleared" in cleared.stdout
     assert root.is_dir() and not any(root.iterdir())
     assert "0 folders" in run_cli("cache", env=env).stdout
+
+
+# Two plugin packages: pkg_a has a kernel helper, pkg_b's kernels call it (by name, and through
+# the module), pkg_c's kernel calls pkg_b's. The names carry a per-test tag (imported in-process).
+USES_A = "from relaysim import kernel\n\n\n@kernel\ndef bias():\n    return 1.0\n"
+USES_B = textwrap.dedent("""
+    import {a}.helpers as helpers
+    from relaysim import kernel
+    from {a}.helpers import bias
+
+
+    @kernel
+    def by_name(x):
+        return x + bias()
+
+
+    @kernel
+    def through_module(x):
+        return x * helpers.bias()
+
+
+    @kernel
+    def on_its_own(x):
+        return x - 1.0
+""")
+USES_C = textwrap.dedent("""
+    from relaysim import kernel
+    from {b}.decide import by_name
+
+
+    @kernel
+    def twice(x):
+        return by_name(by_name(x))
+""")
+
+
+def write_uses_packages(src: Path, tag: str) -> tuple[str, str, str]:
+    a, b, c = (f"{p}_{tag}" for p in ("uses_a", "uses_b", "uses_c"))
+    for name, module, text in ((a, "helpers", USES_A), (b, "decide", USES_B), (c, "twice", USES_C)):
+        (src / name).mkdir(parents=True)
+        (src / name / "__init__.py").write_text("")
+        (src / name / f"{module}.py").write_text(text.format(a=a, b=b))
+    return a, b, c
+
+
+@pytest.fixture
+def forget_modules():
+    before = set(sys.modules)
+    yield
+    for name in set(sys.modules) - before:
+        sys.modules.pop(name, None)
+
+
+def test_a_kernel_is_keyed_on_the_packages_whose_kernels_it_uses(tmp_path, monkeypatch, forget_modules):
+    a, b, c = write_uses_packages(tmp_path, "keyed")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    import importlib
+
+    decide = importlib.import_module(f"{b}.decide")
+    twice = importlib.import_module(f"{c}.twice")
+    helpers = sys.modules[f"{a}.helpers"]
+    uses = compiled._package_folder
+    # pkg_a's helper uses nobody's kernels: its package's folder, as before.
+    assert compiled.kernel_folder(helpers.bias) == compiled.cache_folder(f"{a}.helpers")
+    # pkg_b's kernels: keyed on pkg_a too (whether they call it by name or through its module)...
+    for fn in (decide.by_name, decide.through_module, decide.on_its_own):
+        assert compiled.kernel_folder(fn) == uses(b, frozenset({a})) != compiled.cache_folder(b)
+    # ... pkg_c's on pkg_b and, through it, pkg_a.
+    assert compiled.kernel_folder(twice.twice) == uses(c, frozenset({a, b}))
+    assert compiled.kernel_folder(len) is None  # not a relaysim kernel
+
+    # Editing pkg_a's helper moves pkg_b's and pkg_c's kernels to new folders; pkg_b's own
+    # sources (numba's key for them) did not change.
+    before = {b: uses(b, frozenset({a})), c: uses(c, frozenset({a, b})), "own": compiled.cache_folder(b)}
+    (tmp_path / a / "helpers.py").write_text(USES_A.replace("return 1.0", "return 2.0"))
+    compiled._package_digest.cache_clear()
+    compiled._package_folder.cache_clear()
+    after = {b: uses(b, frozenset({a})), c: uses(c, frozenset({a, b})), "own": compiled.cache_folder(b)}
+    assert after[b] != before[b] and after[c] != before[c] and after["own"] == before["own"]
+    assert after[b].parent == compiled.framework_folder() and after[b].name.startswith(f"{b}-")
+
+
+CALL_B = textwrap.dedent("""
+    import json, sys
+    from relaysim import compiled
+    from uses_b_run.decide import by_name
+
+    print(json.dumps([by_name(1.0), compiled.kernel_folder(by_name).name]))
+""")
+
+
+@pytest.mark.slow
+def test_a_kernel_sees_an_edit_to_another_packages_kernel_without_clearing_the_cache(tmp_path):
+    """pkg_b's kernel inlines pkg_a's helper; after the helper is edited, a fresh process gets
+    the new value from the same cache root (numba's own key, pkg_b's file, did not change)."""
+    src = tmp_path / "src"
+    a, _, _ = write_uses_packages(src, "run")
+    env = {k: v for k, v in os.environ.items() if k != "XDG_CACHE_HOME"}
+    env.update(NUMBA_CACHE_DIR=str(tmp_path / "numba"), PYTHONPATH=str(src))
+
+    def call() -> list:
+        out = subprocess.run(
+            [sys.executable, "-c", CALL_B], env=env, cwd=tmp_path, capture_output=True, text=True, timeout=300
+        )
+        assert out.returncode == 0, out.stderr[-2000:]
+        return json.loads(out.stdout.strip().splitlines()[-1])
+
+    value, folder = call()
+    assert value == 2.0  # 1 + bias() = 1 + 1
+    cached = list((tmp_path / "numba" / "relaysim").rglob(f"{folder}/*/decide.by_name-*.nbi"))
+    assert cached, "the kernel was not cached"
+    assert call() == [2.0, folder]  # served from the cache
+
+    (src / a / "helpers.py").write_text(USES_A.replace("return 1.0", "return 5.0"))
+    value, edited = call()
+    assert value == 6.0 and edited != folder
+
+
+def test_a_namespace_package_is_keyed_on_its_sources(tmp_path, monkeypatch):
+    """A plugin package without __init__.py has no origin file; its folder is still keyed on
+    (and moves with) its sources, rather than one never-refreshed `-unhashed` folder."""
+    pkg = tmp_path / "keyed_namespace_pkg"
+    pkg.mkdir()
+    (pkg / "helpers.py").write_text("X = 1\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    before = compiled.cache_folder("keyed_namespace_pkg.helpers")
+    (pkg / "helpers.py").write_text("X = 2\n")
+    compiled._package_digest.cache_clear()
+    compiled._package_folder.cache_clear()
+    after = compiled.cache_folder("keyed_namespace_pkg.helpers")
+    assert before != after and not before.name.endswith("-unhashed")

@@ -86,7 +86,10 @@ def test_module_colon_class_names_work_without_registration():
 
 
 def test_importing_relaysim_loads_no_strategy():
-    code = "import relaysim, sys; print(any(m.split('.')[0] in ('strategies', 'relaysim_strategies') for m in sys.modules))"
+    code = (
+        "import relaysim, sys; "
+        "print(any(m.split('.')[0] in ('strategies', 'relaysim_strategies') for m in sys.modules))"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
 
@@ -183,9 +186,8 @@ def test_the_wheel_installs_the_strategies_as_relaysim_strategies(tmp_path):
     tops = {n.split("/")[0] for n in names}
     assert {t for t in tops if not t.endswith(".dist-info")} == {"relaysim", "relaysim_strategies"}
     assert "relaysim_strategies/planning.py" in names and "relaysim_strategies/__init__.py" in names
-    targets = dict(
-        line.split(" = ") for line in entry_points.partition("[relaysim.strategies]")[2].split("\n") if " = " in line
-    )
+    group = entry_points.partition("[relaysim.strategies]")[2]
+    targets = dict(line.split(" = ") for line in group.splitlines() if " = " in line)
     assert set(targets) == BUILTINS
     for target in targets.values():
         module = target.split(":")[0]
@@ -201,7 +203,12 @@ def test_the_wheel_installs_the_strategies_as_relaysim_strategies(tmp_path):
     )
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(site), sysconfig.get_paths()["purelib"]])}
     out = subprocess.run(
-        [sys.executable, "-S", "-c", LOAD_ALL], env=env, cwd=tmp_path, capture_output=True, text=True, timeout=300
+        [sys.executable, "-S", "-c", LOAD_ALL],
+        env=env,
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=300,
     )
     assert out.returncode == 0, out.stderr[-2000:]
     loaded, relaysim_file, strategies_file, no_strategies = json.loads(out.stdout.strip().splitlines()[-1])

@@ -22,7 +22,7 @@ from numba.core.dispatcher import Dispatcher
 from numba.core.types.function_type import WrapperAddressProtocol
 from numba.experimental.function_type import _get_wrapper_address
 
-from relaysim.compiled import cache_folder, kernel
+from relaysim.compiled import kernel, kernel_folder
 from relaysim.engine.state import DECIDE_CONTROLS_SIGNATURE, DECIDE_SIGNATURE
 from relaysim.errors import StrategyLoadError
 from relaysim.strategy import takes_controls
@@ -102,7 +102,8 @@ def check_kernel(fn, strategy: str) -> None:
         )
     cache = getattr(fn, "_cache", None)
     path = getattr(cache, "cache_path", None)
-    if path is not None and Path(path).resolve().parent != cache_folder(py.__module__).resolve():
+    folder = kernel_folder(fn)  # None unless relaysim.kernel compiled it
+    if path is not None and (folder is None or Path(path).resolve().parent != folder.resolve()):
         # numba.njit(cache=True) keys its cache on the kernel's own file only: a change to a
         # helper in another module would go unseen.
         raise _fail(
