@@ -4,8 +4,8 @@ Because fading and CSI noise depend only on the seed (common random numbers), th
 strategies with the same seed see the same channel, so per-seed differences are fair pairs. For
 each strategy the table reports the mean throughput with a 95 % t-interval across replications,
 the paired gain over the first strategy (per-seed percentage gains, with their own t-interval),
-and the advantage ratio: the share of recorded periods in which the strategy's throughput is
-strictly higher than the first strategy's at the same tick and seed.
+and the advantage ratio: the share of the periods both recorded in which the strategy's
+throughput is strictly higher than the first strategy's at the same tick and seed.
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ import difflib
 import math
 import re
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -22,7 +22,7 @@ import numpy as np
 import pandas as pd
 from scipy import stats
 
-from relaysim.results import read_table
+from relaysim.results import one_configuration, read_table
 from relaysim.scenario import Scenario
 
 
@@ -168,18 +168,30 @@ def paired_table(
     baseline: str | None = None,
 ) -> pd.DataFrame:
     """The comparison table (one row per strategy, gains against ``baseline``, default the
-    first strategy) on ``metric`` from the summary and trace rows of one scenario."""
+    first strategy) on ``metric`` from the summary and trace rows of one scenario.
+
+    The advantage ratio is over the (seed, tick) pairs both the strategy and the baseline
+    recorded (a relay lost early records fewer), and ``advantage_ticks`` says how many those
+    are. ``oracle`` marks a strategy that knows the future (``wants_oracle``)."""
     mean_col, trace_col = metric_columns(metric)
     base = strategies[0] if baseline is None else baseline
     per_seed = summary.pivot_table(index="seed", columns="strategy", values=mean_col)
-    wide = trace.pivot_table(index=["seed", "tick"], columns="strategy", values=trace_col)
+    oracle = _oracle_flags(summary)
+    sides = {
+        st: trace.loc[trace.strategy == st, ["seed", "tick", trace_col]].dropna(subset=[trace_col])
+        for st in strategies
+    }
     rows = []
     for st in strategies:
         mean = t_interval(per_seed[st].dropna())
         gain = t_interval((100.0 * (per_seed[st] - per_seed[base]) / per_seed[base]).dropna())
+        both = sides[st].merge(sides[base], on=["seed", "tick"], suffixes=("", "_base"))
+        ticks = len(both)
+        advantage = float((both[trace_col] > both[f"{trace_col}_base"]).mean()) if ticks else math.nan
         rows.append(
             {
                 "strategy": st,
+                "oracle": bool(oracle.get(st, False)),
                 "metric": metric,
                 "baseline": base,
                 "replications": int(per_seed[st].count()),
@@ -189,10 +201,22 @@ def paired_table(
                 "gain_pct": gain.mean,
                 "gain_ci_low": gain.low,
                 "gain_ci_high": gain.high,
-                "advantage_ratio": float((wide[st] > wide[base]).mean()),
+                "advantage_ratio": advantage,
+                "advantage_ticks": ticks,
             }
         )
     return pd.DataFrame(rows)
+
+
+#: The footnote of every table with an ``oracle`` column.
+ORACLE_NOTE = "oracle: knows the mission UAVs' future paths (a reference, not an online strategy)"
+
+
+def _oracle_flags(summary: pd.DataFrame) -> dict[str, bool]:
+    """Whether each strategy of a summary ran with the oracle (False where not recorded)."""
+    if "oracle" not in summary.columns or summary.empty:
+        return {}
+    return summary.groupby("strategy")["oracle"].agg(lambda v: bool(v.fillna(False).astype(bool).any())).to_dict()
 
 
 def metric_columns(metric: str) -> tuple[str, str]:
@@ -230,6 +254,7 @@ def compare_table(
     trace_col = metric_columns(metric)[1]
     summary = read_table(out_dir, "summary")
     summary = summary[(summary.scenario == scenario_name) & summary.seed.isin(seeds)]
+    one_configuration(summary, str(out_dir))
     trace = read_table(out_dir, "trace", columns=["scenario", "strategy", "seed", "tick", trace_col])
     trace = trace[(trace.scenario == scenario_name) & trace.seed.isin(seeds)]
     stored = [partition_value(st) for st in strategies]  # names as the partitions hold them
@@ -285,6 +310,8 @@ class PlannedRun:
     strategy: str
     seed: int
     scenario_json: str
+    #: config_hash, code_hash and options_hash (relaysim.identity): what a stale run differs in
+    hashes: dict = field(default_factory=dict, compare=False)
 
 
 #: The most replications a sweep file may ask for, and the most runs it may plan in all (grid
@@ -462,13 +489,16 @@ def _override(raw: dict, item: str, source: str) -> None:
         raise ScenarioError(f"{source}: {str(exc).removeprefix('--set ')}") from None
 
 
-def plan_sweep(path: str | Path) -> list[PlannedRun]:
-    """Expand a sweep file into its run matrix (grid x zipped rows x strategies x seeds)."""
+def plan_sweep(path: str | Path, options: dict[str, dict] | None = None) -> list[PlannedRun]:
+    """Expand a sweep file into its run matrix (grid x zipped rows x strategies x seeds). Each
+    run's id covers the exact scenario, strategy, parameters, seed, the strategy's
+    command-line-only ``options`` and the code (relaysim.identity)."""
     import copy
     import hashlib
     import itertools
     import json
 
+    from relaysim import identity, registry
     from relaysim.errors import ScenarioError
     from relaysim.scenario import check_strategy_names, read_yaml, resolve_extends, scenario_from_dict
 
@@ -497,6 +527,7 @@ def plan_sweep(path: str | Path) -> list[PlannedRun]:
         base = resolve_extends(read_yaml(base_path), base_path)
     except ScenarioError as exc:
         raise ScenarioError(f"{path}: base: {exc}") from None
+    code = {st: identity.code_hash(registry.info(st).target.partition(":")[0]) for st in strategies}
     zip_rows = [dict(zip(zipped, row, strict=True)) for row in zip(*zipped.values(), strict=True)] or [{}]
     grid_rows = [dict(zip(grid, combo, strict=True)) for combo in itertools.product(*grid.values())] or [{}]
     runs = []
@@ -524,14 +555,17 @@ def plan_sweep(path: str | Path) -> list[PlannedRun]:
                     f"{path}: seed: seeds {seed0} .. {seed0 + replications - 1} do not fit a results table "
                     "(the largest seed is 2**63 - 1)"
                 )
+            resolved = s.model_dump(mode="json")
             for strategy in strategies:
+                opts = (options or {}).get(strategy)
+                hashes = {
+                    "config_hash": identity.config_hash(resolved, strategy),
+                    "code_hash": code[strategy],
+                    "options_hash": identity.options_hash(opts),
+                }
                 for seed in range(seed0, seed0 + replications):
-                    key = json.dumps([s.to_json(), strategy, s.params_for(strategy), seed], sort_keys=True)
-                    runs.append(
-                        PlannedRun(
-                            hashlib.sha256(key.encode()).hexdigest()[:16], point, strategy, seed, s.to_json()
-                        )
-                    )
+                    run_id = identity.run_id(s.to_json(), strategy, seed, opts, code[strategy])
+                    runs.append(PlannedRun(run_id, point, strategy, seed, s.to_json(), hashes))
     return runs
 
 
@@ -587,37 +621,53 @@ def write_sweep_table(runs: list[PlannedRun], out_dir: str | Path, name: str) ->
 
 def run_status(out_dir: str | Path, run: PlannedRun) -> str:
     """``complete`` if the folder holds this exact run (its run id), finished, with exactly
-    the files its manifest lists; else ``missing`` or ``partial``."""
+    the files its manifest lists; ``stale`` if it holds a complete run of this partition that
+    is not this one (:func:`stale_reason` says why); else ``missing`` or ``partial``."""
+    return _status(out_dir, run)[0]
+
+
+def stale_reason(out_dir: str | Path, run: PlannedRun) -> str:
+    """Why the complete run stored for ``run``'s partition is not ``run`` ('' if it is)."""
+    return _status(out_dir, run)[1]
+
+
+def _status(out_dir: str | Path, run: PlannedRun) -> tuple[str, str]:
     import json
 
+    from relaysim.identity import stale_reason as why
     from relaysim.recorder import partition, run_status_at
-    from relaysim.scenario import Scenario as _Scenario
 
-    name = _Scenario.model_validate_json(run.scenario_json).name
+    name = json.loads(run.scenario_json)["name"]
     part = partition(name, run.strategy, run.seed)
     status = run_status_at(Path(out_dir), part)
     if status == "missing":
-        return "missing"
+        return "missing", ""
     if status != "complete":
-        return "partial"
-    doc = json.loads((Path(out_dir) / "runs" / part / "manifest.json").read_text())
-    return "complete" if doc.get("run_id") == run.run_id else "partial"
+        return "partial", ""
+    try:
+        doc = json.loads((Path(out_dir) / "runs" / part / "manifest.json").read_text())
+    except (OSError, ValueError):
+        return "partial", ""
+    if doc.get("run_id") == run.run_id:
+        return "complete", ""
+    return "stale", why(doc, run.hashes)
 
 
 def _sweep_one(args) -> tuple[str, str | None]:
     from relaysim.engine import simulate
     from relaysim.errors import RelaysimError
 
-    run_id, scenario_json, strategy, seed, out_dir, options = args
+    scenario_json, strategy, seed, out_dir, options, run_id = args
     try:
-        simulate(
+        result = simulate(
             Scenario.model_validate_json(scenario_json),
             strategy=strategy,
             seed=seed,
             out_dir=out_dir,
-            run_id=run_id,
             options=options,
         )
+        if result.summary["run_id"] != run_id:  # the plan and the run must agree on identity
+            return run_id, f"internal error: the run's id {result.summary['run_id']} is not the planned one"
     except RelaysimError as exc:
         return run_id, str(exc)
     except Exception as exc:  # noqa: BLE001 - a sweep records any failure of a run and goes on
@@ -638,11 +688,17 @@ def run_sweep(
     """Run what is not complete yet; returns ids ``{"done": [...], "skipped": [...],
     "failed": [(id, error), ...]}``. ``progress(report, periods)`` is called after each run;
     ``options``: command-line-only strategy parameters by strategy name (``--policy``)."""
-    todo = [r for r in runs if run_status(out_dir, r) != "complete"]
-    report: dict[str, list] = {"done": [], "skipped": [r.run_id for r in runs if r not in todo], "failed": []}
+    status = {r.run_id: _status(out_dir, r) for r in runs}
+    todo = [r for r in runs if status[r.run_id][0] != "complete"]
+    report: dict[str, list] = {
+        "done": [],
+        "skipped": [r.run_id for r in runs if status[r.run_id][0] == "complete"],
+        "stale": [(r.run_id, status[r.run_id][1]) for r in todo if status[r.run_id][0] == "stale"],
+        "failed": [],
+    }
     periods = {r.run_id: Scenario.model_validate_json(r.scenario_json).duration.control_periods for r in todo}
     opts = options or {}
-    work = [(r.run_id, r.scenario_json, r.strategy, r.seed, str(out_dir), opts.get(r.strategy)) for r in todo]
+    work = [(r.scenario_json, r.strategy, r.seed, str(out_dir), opts.get(r.strategy), r.run_id) for r in todo]
     results = map_unordered(_sweep_one, work, jobs, scheduler, connect_timeout_s)
     try:
         for run_id, error in results:

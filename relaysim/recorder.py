@@ -43,6 +43,7 @@ from filelock import FileLock, Timeout
 
 from relaysim.columns import LINK_COLUMNS, TRACE_BASE
 from relaysim.errors import ResultsError
+from relaysim.identity import check_folder
 
 SCHEMA_VERSION = 1
 TABLES = ("trace", "links", "summary", "link_summary")
@@ -140,6 +141,8 @@ class Recorder:
         if not str(out_dir).strip():
             raise ResultsError("the results folder is empty (--out ''); give a folder, e.g. --out results")
         self.out = Path(out_dir)
+        self.scenario_name = scenario_name
+        self.strategy = strategy
         self.part = partition(scenario_name, strategy, seed)
         self.node_ids = node_ids
         self.links_enabled = links
@@ -181,6 +184,23 @@ class Recorder:
                     f"{self.out / 'runs' / self.part} is being written by another relaysim run; "
                     "wait for it to finish, or write to another --out"
                 ) from None
+        try:
+            self._stage(key, locks)
+        except BaseException:
+            self._release()
+            raise
+
+    def _stage(self, key: str, locks: Path) -> None:
+        """Check that the folder holds no other configuration under this scenario name and
+        create the run's staging folder, both under the scenario's lock (so two runs of
+        different configurations started at once cannot both pass)."""
+        scenario_key = hashlib.sha256(self.scenario_name.encode()).hexdigest()[:16]
+        with FileLock(locks / f"scenario-{scenario_key}.lock", timeout=60), self._io("cannot write results to"):
+            check_folder(self.out, self.part, self.resolved_scenario, self.scenario_name, self.strategy)
+            self._make_stage(key)
+
+    def _make_stage(self, key: str) -> None:
+        with self._io("cannot write results to"):
             staging = self.out / HIDDEN / "staging"
             staging.mkdir(exist_ok=True)
             for stale in staging.glob(f"{key}-*"):  # left by a killed run of this partition
@@ -199,6 +219,8 @@ class Recorder:
         """Turn an OSError (a full disk, a removed folder) into one-line ResultsError."""
         try:
             yield
+        except ResultsError:
+            raise
         except OSError as exc:
             raise ResultsError(f"{what} {self.out}: {exc.strerror or exc}") from None
 

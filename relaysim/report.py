@@ -20,7 +20,7 @@ import numpy as np
 import pandas as pd
 
 from relaysim.errors import RelaysimError, ResultsError
-from relaysim.experiment import metric_columns, paired_table
+from relaysim.experiment import ORACLE_NOTE, metric_columns, one_configuration, paired_table
 from relaysim.recorder import TABLES, partition_value
 from relaysim.results import ResultsWarning, load_results
 
@@ -106,6 +106,7 @@ def build_report(
     if not scenarios:
         raise ResultsError(f"{results}: no scenario has both a summary and a trace to report on")
     summary = r.summary[r.summary.scenario.isin(scenarios)]
+    one_configuration(summary, str(results))
     strategies = list(dict.fromkeys(summary.sort_values("strategy").strategy))
     if baseline is not None and partition_value(baseline) not in strategies:
         raise ResultsError(f"--baseline {baseline!r} did not run in {results} (ran: {', '.join(strategies)})")
@@ -313,7 +314,8 @@ def _comparison(tables: dict[str, pd.DataFrame]) -> pd.DataFrame:
             pd.DataFrame(
                 {
                     "scenario": scenario,
-                    "strategy": t.strategy,
+                    "strategy": [f"{st} *" if o else st for st, o in zip(t.strategy, t.oracle, strict=True)],
+                    "oracle": t.oracle.map({True: "yes", False: "no"}),
                     "seeds": t.replications,
                     "metric": t.metric,
                     "mean (bit/s)": t.mean_throughput_bps.map("{:.4f}".format),
@@ -323,6 +325,7 @@ def _comparison(tables: dict[str, pd.DataFrame]) -> pd.DataFrame:
                         for g, lo, hi in zip(t.gain_pct, t.gain_ci_low, t.gain_ci_high, strict=True)
                     ],
                     "advantage ratio": t.advantage_ratio.map("{:.3f}".format),
+                    "periods compared": t.advantage_ticks,
                 }
             )
         )
@@ -342,6 +345,8 @@ table{{border-collapse:collapse}} td,th{{border:1px solid #ccc;padding:4px 8px;t
 </head><body>
 <h1>relaysim report</h1><p>Results folder: <code>{html.escape(str(results))}</code></p>
 <h2>Comparison</h2>{comparison.to_html(index=False, escape=True)}
+<p><small>* {html.escape(ORACLE_NOTE)}. The advantage ratio is over the periods both strategies
+recorded (periods compared).</small></p>
 <h2>Figures</h2>{items}
 </body></html>
 """

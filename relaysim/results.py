@@ -219,6 +219,11 @@ def load_results(path: str | Path = "results", filter=None) -> Results:
     if not root.is_dir() or not any((root / t).is_dir() for t in TABLES):
         raise ResultsError(f"{root}: not a relaysim results folder (no {', '.join(TABLES)} tables)")
     tables = {t: read_table(root, t, filter) for t in TABLES}
+    for scenario, found in mixed_configurations(tables["summary"]).items():
+        _warn(
+            f"{root}: scenario '{scenario}' holds runs of {len(found)} configurations (model_hash "
+            f"{', '.join(found[:3])}): group by model_hash, not by scenario alone"
+        )
     links, names = tables["links"], tables["link_summary"]
     if not links.empty and not names.empty:
         keys = [*PARTITIONS, "link"]
@@ -226,11 +231,39 @@ def load_results(path: str | Path = "results", filter=None) -> Results:
     return Results(**tables, runs=read_manifests(root))
 
 
+def mixed_configurations(summary: pd.DataFrame) -> dict[str, list[str]]:
+    """The scenario names whose runs are of several configurations (``model_hash``), with
+    those hashes: possible only in a folder written before relaysim refused it, or merged by
+    hand (relaysim.identity)."""
+    if summary.empty or "model_hash" not in summary.columns:
+        return {}
+    out = {}
+    for scenario, hashes in summary.groupby("scenario")["model_hash"]:
+        found = sorted(h for h in hashes.dropna().unique() if h)
+        if len(found) > 1:
+            out[str(scenario)] = found
+    return out
+
+
+def one_configuration(summary: pd.DataFrame, where: str) -> None:
+    """Refuse (one line) to tabulate a scenario name whose runs are of several configurations."""
+    for scenario, found in mixed_configurations(summary).items():
+        raise ResultsError(
+            f"{where}: scenario '{scenario}' holds runs of {len(found)} configurations "
+            f"(model_hash {', '.join(found[:3])}); relaysim does not average across them: "
+            "move the runs of one configuration to another folder"
+        )
+
+
 _RUN_COLUMNS = [
     *PARTITIONS,
     "status",
     "error",
     "scenario_hash",
+    "model_hash",
+    "config_hash",
+    "code_hash",
+    "run_id",
     "strategy_distribution",
     "strategy_version",
 ]

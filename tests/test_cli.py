@@ -156,8 +156,11 @@ def test_a_failing_plugin_is_one_line(tmp_path, tiny_file):
 def test_default_run_through_the_console_script(tmp_path):
     result = run_cli("run", "--set", "duration.control_periods=3000", cwd=tmp_path)
     assert result.returncode == 0, result.stderr
-    assert "default / capf / seed 1" in result.stdout
-    assert (tmp_path / "results" / "summary" / "scenario=default").is_dir()
+    # A shorter run is another configuration: stored under a name of its own, and said so.
+    [folder] = (tmp_path / "results" / "summary").iterdir()
+    name = folder.name.removeprefix("scenario=")
+    assert name.startswith("default.") and len(name) == len("default.") + 8
+    assert f"{name} / capf / seed 1" in result.stdout and f"stored as scenario '{name}'" in result.stderr
 
 
 @pytest.mark.parametrize("mode", ["event", "fused"])

@@ -69,7 +69,7 @@ def test_a_killed_rerun_leaves_the_complete_run(tiny_file, tmp_path):
     before = files(out)
     cmd = [*relaysim_command(), "run", str(tiny_file), "--out", str(out), "-q", "--mode", "event"]
     proc = subprocess.Popen(
-        [*cmd, "--set", "duration.control_periods=3000000"], cwd=ROOT, start_new_session=True
+        [*cmd, "--set", "duration.control_periods=3000000", "--set", "name=tiny"], cwd=ROOT, start_new_session=True
     )  # about 15 s
     staging = out / ".relaysim" / "staging"
     deadline = time.time() + 60
@@ -105,7 +105,7 @@ def test_two_writers_of_one_partition_cannot_interleave(tiny, tmp_path, tiny_fil
 def test_concurrent_runs_never_mix(tiny_file, tmp_path):
     out = tmp_path / "o"
     base = [*relaysim_command(), "run", str(tiny_file), "--out", str(out), "-q", "--mode", "event"]
-    long = ["--set", "duration.control_periods=200000"]
+    long = ["--set", "duration.control_periods=200000", "--set", "name=tiny"]  # one name: one partition
     a = subprocess.Popen([*base, *long], cwd=ROOT, stderr=subprocess.PIPE, text=True)
     time.sleep(0.3)
     b = subprocess.Popen(

@@ -71,7 +71,8 @@ def test_complete_run_layout_and_provenance(tiny, tmp_path):
     assert manifest["status"] == "complete" and manifest["parts"]["trace"] == 4  # 200 rows / 64
     meta = json.loads(pq.read_schema(tmp_path / "trace" / part / "part-00000.parquet").metadata[b"relaysim"])
     assert meta["strategy"] == "capf" and meta["strategy_distribution"] == "relaysim"
-    assert meta["seed"] == 3 and meta["scenario_hash"] == tiny.config_hash
+    assert meta["seed"] == 3 and meta["scenario_hash"] == tiny.document_hash
+    assert meta["config_hash"] == tiny.config_hash and meta["model_hash"] == tiny.model_hash
     assert meta["scenario"]["relay"]["speed_mps"] == 25.0 and meta["schema_version"] == 1
     stored = json.loads((tmp_path / "runs" / part / "scenario.json").read_text())
     assert stored["derived"]["config_hash"] == tiny.config_hash

@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 import simpy
 
-from relaysim import __version__, energy, registry
+from relaysim import __version__, energy, identity, registry
 from relaysim.columns import TRACE_BASE, TRACE_ENERGY
 from relaysim.compiled import bind
 from relaysim.energy import EnergyModel
@@ -207,6 +207,15 @@ def simulate_with(
     where = origin
     oracle = wants_oracle(strat)
     ctx = make_context(s, oracle=oracle)
+    doc = s.model_dump(mode="json")
+    code = identity.code_hash(where.target.partition(":")[0] or type(strat).__module__)
+    hashes = {
+        "model_hash": identity.model_hash(doc),
+        "config_hash": identity.config_hash(doc, name),
+        "code_hash": code,
+        "options_hash": identity.options_hash(options),
+        "run_id": run_id or identity.run_id(s.to_json(), name, s.seed, options, code),
+    }
     provenance = {
         "package_version": __version__,
         "strategy": name,
@@ -215,9 +224,9 @@ def simulate_with(
         "strategy_version": where.version,
         "seed": s.seed,
         "scenario_name": s.name,
-        "scenario_hash": s.config_hash,
-        "run_id": run_id,
-        "strategy_options": options or {},
+        "scenario_hash": s.document_hash,
+        **hashes,
+        "strategy_options": identity.options_identity(options),
     }
     rec = Recorder(
         out_dir,
@@ -264,8 +273,7 @@ def simulate_with(
         "mean_fair_bps": fair_sum / periods,
         "wall_s": wall,
         "us_per_period": wall / flown * 1e6,
-        "config_hash": s.config_hash,
-        "run_id": run_id or "",  # a sweep's run id (join with sweeps/*.parquet), else empty
+        **hashes,  # the run's identity (relaysim.identity); join with sweeps/*.parquet on run_id
         "package_version": __version__,
         "strategy_target": where.target,
         "strategy_distribution": where.distribution,
@@ -274,7 +282,8 @@ def simulate_with(
         "mode": mode,
         "mode_reason": reason,
         "oracle": oracle,
-        "strategy_options": json.dumps(options or {}, sort_keys=True),  # e.g. the --policy given
+        # e.g. the --policy given, with the hash of what it names
+        "strategy_options": json.dumps(identity.options_identity(options), sort_keys=True),
         **energy_summary(world),
     }
     try:
