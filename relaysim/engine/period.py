@@ -155,14 +155,32 @@ def after_decision(st, tick, dx, dy, decided):
         record_row(tick, t_s, st.relay, st.links, psi, flow, fair, row, st.links_out[r])
         if st.energy_on:
             record_energy(st.veh, row, ENERGY_OFFSET)
-        info, at = st.info, st.info_offset
-        for c in range(info.shape[0]):
-            row[at + c] = info[c] if st.decided else math.nan
+        record_info(st, row)
         st.rows = r + 1
     if lost:
         st.veh[T_LOST] = t_s + st.dt_us / 1e6
         st.status = RELAY_LOST
     return st.status
+
+
+@step
+def record_info(st, row):
+    """The info columns of a recorded ``row``: the latest decision's diagnostics (``st.info``),
+    nan before the strategy's first decision."""
+    info, at = st.info, st.info_offset
+    for c in range(info.shape[0]):
+        row[at + c] = info[c] if st.decided else math.nan
+
+
+@step
+def rerecord_info(st):
+    """The info columns of the latest row recorded in this stretch, again from ``st.info``:
+    event mode copies a decision's diagnostics into ``st.info`` only on the periods it records
+    (``tick % every == 0``); when the relay is lost in another period, that period is recorded
+    all the same, and this gives its row the diagnostics of its own decision, as fused mode's
+    kernel wrote them into ``st.info`` before the row was recorded."""
+    if st.rows > 0:
+        record_info(st, st.trace_out[st.rows - 1])
 
 
 @step

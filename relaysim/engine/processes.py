@@ -36,6 +36,7 @@ from simpy.events import Event
 from relaysim.compiled import bind
 from relaysim.engine import period
 from relaysim.engine.state import (
+    INVALID_HEADING,
     RELAY_LOST,
     observation_arrays,
     reset_stretch,
@@ -181,6 +182,8 @@ class PythonDecisions:
         self._post_pre = bind(period.post_pre, st, 0, 0.0, 0.0, np.bool_(True), 0, 0.0, 0.0, 0.0)
         self._csi = bind(period.csi_phase, st, 0)
         self.first_info = None
+        #: The info of the latest decision (kept across stretches for a lost relay's row).
+        self.latest_info = None
         self.keys: tuple[str, ...] = ()
 
     def __call__(self, st, k: int, k_end: int, skip_csi: bool, csi_at_end: bool) -> int:
@@ -198,6 +201,7 @@ class PythonDecisions:
         end_then = period.NEXT_CSI if csi_at_end else period.NEXT_NONE
         ready, psi, prev = self._pre(st, k, not skip_csi)
         nan = math.nan
+        info = self.latest_info
         for k_ in range(k, k_end):
             dx = dy = 0.0
             speed = climb = target = nan
@@ -231,8 +235,22 @@ class PythonDecisions:
                 st, k_, dx, dy, ready, period.NEXT_PERIOD if k_ != last else end_then, speed, climb, target
             )
             if status:
+                self.latest_info = info
+                if status == RELAY_LOST and k_ % every and info is not None:
+                    self._lost_row(info, k_)
                 return k_
+        self.latest_info = info
         return k_end
+
+    def _lost_row(self, info, tick: int) -> None:
+        """The relay was lost in ``tick``, which is not a recorded period but is recorded all
+        the same: its row gets the diagnostics of the latest decision (its own), as in fused
+        mode, not those of the latest recorded period."""
+        try:
+            self._copy_info(info)
+        except PLUGIN_ERRORS as exc:
+            raise StrategyRuntimeError(self.name, tick, f"{type(exc).__name__}: {exc}") from exc
+        period.rerecord_info(self.world.state)
 
     def _copy_info(self, info) -> None:
         """This period's diagnostics into the array recorded with its row."""
@@ -270,7 +288,9 @@ def control(
 ):
     """The control process: plan stretches around the events that need Python and run them
     with ``runner`` (:class:`PythonDecisions`, or the compiled ``run_stretch``). ``keys``: the
-    strategy's info keys, or None until its first decision (event mode). With a ``pause``, it
+    strategy's info keys, or None until its first decision (event mode). Either way the trace's
+    info columns start at the first decision (rows recorded before it get NaN there), so that a
+    run in which the strategy never decides has none in either mode. With a ``pause``, it
     also stops every ``pause.every`` periods, where a decision would be taken (after the tick's
     CSI phase and deliveries, before its control), until :meth:`Pause.resume`."""
     st = world.state
@@ -284,7 +304,8 @@ def control(
     latency_us = world.latency_us
     # On-tick CSI instants repeat every lcm(CSI period, control period).
     on_tick_every = math.lcm(world.csi_period_us, dt_us) // dt_us
-    held: list[tuple[np.ndarray, np.ndarray]] = []  # rows recorded before the info keys are known
+    held: list[tuple[np.ndarray, np.ndarray]] = []  # rows recorded before the first decision
+    known, keys = keys, None  # fused mode knows the keys, but its columns wait for a decision too
 
     def flush(rows: int) -> None:
         if rows == 0:
@@ -295,25 +316,26 @@ def control(
             return
         recorder.append(trace, links, keys)
 
-    def first_decision(new_keys: tuple[str, ...]) -> None:
+    def start_columns(new_keys: tuple[str, ...]) -> None:
         nonlocal keys
-        rows = stretch_result(st)[0]
-        flush(rows)
         keys = new_keys
-        recorder.start_columns(keys)
+        recorder.start_columns(new_keys)
         for trace, links in held:
             recorder.append(trace, links, ())
         held.clear()
-        world.info = np.full(len(keys), np.nan)
-        world.trace_out, world.links_out = world.trace_buffers(len(keys))
+
+    def first_decision(new_keys: tuple[str, ...]) -> None:
+        """Event mode: the keys are known now (the stretch's rows so far are held first)."""
+        flush(stretch_result(st)[0])
+        start_columns(new_keys)
+        world.info = np.full(len(new_keys), np.nan)
+        world.trace_out, world.links_out = world.trace_buffers(len(new_keys))
         set_recording(st, world.trace_out, world.links_out, world.info)
         if isinstance(runner, PythonDecisions):
-            runner.keys = keys
+            runner.keys = new_keys
 
     if isinstance(runner, PythonDecisions):
         runner.on_first_decision = first_decision
-    if keys is not None:
-        recorder.start_columns(keys)
 
     yield At(env, 0, CSI)
     k, skip_csi = 0, False
@@ -345,7 +367,9 @@ def control(
             except BaseException:
                 flush(stretch_result(st)[0])  # keep what was recorded before the failure
                 raise
-            rows, measured, status, fail_dx, fail_dy = stretch_result(st)
+            rows, measured, status, fail_dx, fail_dy, decided = stretch_result(st)
+            if keys is None and known is not None and (decided or status == INVALID_HEADING):
+                start_columns(known)  # fused mode: the kernel decided (an invalid heading too)
             world.periods_done = k_stop
             flush(rows)
             if status == RELAY_LOST:  # the run ends here; what was recorded is kept

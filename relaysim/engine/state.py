@@ -258,8 +258,9 @@ def reset_stretch(st):
 
 @step
 def stretch_result(st):
-    """(rows recorded, reports measured for later delivery, status, failed dx, failed dy)."""
-    return st.rows, st.measured, st.status, st.fail_dx, st.fail_dy
+    """(rows recorded, reports measured for later delivery, status, failed dx, failed dy,
+    whether the strategy has decided at least once)."""
+    return st.rows, st.measured, st.status, st.fail_dx, st.fail_dy, st.decided
 
 
 @step
