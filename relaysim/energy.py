@@ -128,7 +128,7 @@ def pack(scenario, s0: float) -> np.ndarray:
     c[KB] = 2.0 * weight * weight / (math.pi * a.oswald_e * a.aspect_ratio * a.wing_area_m2)
     c[KSTALL] = 2.0 * weight / (a.wing_area_m2 * a.cl_max)
     c[V_MAX], c[P_MOTOR_MAX] = a.max_speed_mps, a.motor_max_w
-    c[ETA] = a.propeller_efficiency * a.motor_efficiency * a.controller_efficiency
+    c[ETA] = a.efficiency
     c[P_LOADS] = a.avionics_w + a.payload_w
     c[E_MAX] = b.capacity_wh * 3600.0
     c[ETA_C], c[ETA_D] = b.charge_efficiency, b.discharge_efficiency

@@ -76,23 +76,67 @@ def check_strategy_names(raw: dict[str, Any], source: str, imports: typing.Colle
 
 
 class _Loader(yaml.SafeLoader):
-    """PyYAML's safe loader, refusing duplicate keys (the last would silently win)."""
+    """PyYAML's safe loader, refusing duplicate keys (the last would silently win), with merge
+    keys (``<<: *base``) and YAML 1.2 numbers (below)."""
 
 
-def _mapping(loader: _Loader, node: yaml.MappingNode, deep: bool = False) -> dict:
+_MERGE = "tag:yaml.org,2002:merge"
+_STR = "tag:yaml.org,2002:str"
+
+
+def _duplicate(key: Any, first_line: int, mark: Any) -> yaml.constructor.ConstructorError:
+    return yaml.constructor.ConstructorError(
+        None, None, f"duplicate key {key!r} (first at line {first_line + 1})", mark
+    )
+
+
+def _flatten(loader: _Loader, node: yaml.MappingNode, deep: bool = False) -> None:
+    """Resolve the merge keys of ``node`` in place, as YAML's merge type says (a key written in
+    the mapping wins over a merged one; of ``<<: [*a, *b]``, ``a`` wins over ``b``), refusing
+    duplicate written keys. Each mapping keeps one entry per key, so merges of merges stay as
+    small as the text that wrote them (no exponential growth, whatever the aliases)."""
     seen: dict = {}
-    for key_node, _ in node.value:
+    merged: list = []
+    written: list = []
+    for key_node, value_node in node.value:
+        if key_node.tag == _MERGE:
+            if "<<" in seen:
+                raise _duplicate("<<", seen["<<"], key_node.start_mark)
+            seen["<<"] = key_node.start_mark.line
+            sources = value_node.value if isinstance(value_node, yaml.SequenceNode) else [value_node]
+            for source in sources:
+                if not isinstance(source, yaml.MappingNode):
+                    raise yaml.constructor.ConstructorError(
+                        "while merging a mapping", node.start_mark,
+                        f"<< needs a mapping or a list of mappings, not a {source.id}", source.start_mark,
+                    )  # fmt: skip
+                _flatten(loader, source, deep)
+            for source in reversed(sources):  # the first source wins: merged last
+                merged.extend(source.value)
+            continue
+        if key_node.tag == "tag:yaml.org,2002:value":  # a bare '=' key is the string '=' (PyYAML)
+            key_node.tag = _STR
         key = loader.construct_object(key_node, deep=deep)
         try:
             duplicate = key in seen
         except TypeError:  # an unhashable key: let the constructor say so
-            break
+            return
         if duplicate:
-            mark = key_node.start_mark
-            raise yaml.constructor.ConstructorError(
-                None, None, f"duplicate key {key!r} (first at line {seen[key] + 1})", mark
-            )
+            raise _duplicate(key, seen[key], key_node.start_mark)
         seen[key] = key_node.start_mark.line
+        written.append((key_node, value_node))
+    if merged:
+        unique: dict = {}
+        for key_node, value_node in merged + written:  # later entries win
+            try:
+                unique[loader.construct_object(key_node, deep=deep)] = (key_node, value_node)
+            except TypeError:  # an unhashable key: let the constructor say so
+                return
+        node.value = list(unique.values())
+
+
+def _mapping(loader: _Loader, node: yaml.MappingNode, deep: bool = False) -> dict:
+    _flatten(loader, node, deep)
     return loader.construct_mapping(node, deep=deep)
 
 
@@ -100,13 +144,44 @@ _Loader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _mapping
 # Times stay the text they were written as (start_utc: 2026-06-21T00:00:00Z): the scenario
 # model parses them, with one-line errors, and they stay JSON for the stored scenario.
 _Loader.add_constructor("tag:yaml.org,2002:timestamp", lambda loader, node: loader.construct_scalar(node))
-# YAML 1.1 (PyYAML) reads 1e-9 as a string: an exponent without a dot is a float here, as in
-# YAML 1.2 and JSON (what json.dumps writes for small and large floats).
+
+# Numbers as YAML 1.2 (its core schema, as JSON writes them), not PyYAML's YAML 1.1: no base-60
+# numbers (30:00 stays the text "30:00", not 1800), 017 is seventeen (0o17 is octal, 0x1f hex;
+# no 0b binary), and an exponent needs no dot or sign (1e-9, 1.5e5). Digits may be grouped with
+# underscores (1_000), as in YAML 1.1.
+_INT = "tag:yaml.org,2002:int"
+_FLOAT = "tag:yaml.org,2002:float"
+_Loader.yaml_implicit_resolvers = {
+    first: [(tag, rx) for tag, rx in resolvers if tag not in (_INT, _FLOAT)]
+    for first, resolvers in yaml.SafeLoader.yaml_implicit_resolvers.items()
+}
 _Loader.add_implicit_resolver(
-    "tag:yaml.org,2002:float",
-    re.compile(r"^[-+]?[0-9][0-9_]*[eE][-+]?[0-9]+$"),
+    _INT,
+    re.compile(r"^[-+]?(?:[0-9][0-9_]*|0o[0-7][0-7_]*|0x[0-9a-fA-F][0-9a-fA-F_]*)$"),
     list("-+0123456789"),
 )
+_Loader.add_implicit_resolver(
+    _FLOAT,
+    re.compile(
+        r"""^(?:[-+]?(?:[0-9][0-9_]*\.[0-9_]*|\.[0-9][0-9_]*)(?:[eE][-+]?[0-9]+)?
+        |[-+]?[0-9][0-9_]*[eE][-+]?[0-9]+
+        |[-+]?\.(?:inf|Inf|INF)
+        |\.(?:nan|NaN|NAN))$""",
+        re.X,
+    ),
+    list("-+0123456789."),
+)
+
+
+def _int(loader: _Loader, node: yaml.ScalarNode) -> int:
+    text = loader.construct_scalar(node).replace("_", "")
+    sign, digits = (-1, text[1:]) if text[0] == "-" else (1, text.lstrip("+"))
+    base = {"0o": 8, "0x": 16}.get(digits[:2], 10)
+    return sign * int(digits[2:] if base != 10 else digits, base)
+
+
+_Loader.add_constructor(_INT, _int)
+_Loader.add_constructor("tag:yaml.org,2002:value", lambda loader, node: loader.construct_scalar(node))  # '='
 
 
 def parse_yaml(text: str, source: str) -> Any:

@@ -194,28 +194,51 @@ class Site(_Model):
     longitude_deg: Annotated[float, Field(ge=-180, le=180)]
 
 
+#: Conversion efficiencies (propeller, motor, controller, MPPT, camber): at least 5 %, far below
+#: any real part (docs/model.md, "Energy": the ranges and why).
+Efficiency = Annotated[float, Field(ge=0.05, le=1)]
+#: The airframe's aspect ratio (span^2 / area) must be in this range: from a flying wing to
+#: beyond the highest-aspect-ratio sailplanes (eta: 51).
+ASPECT_RATIO_RANGE = (2.0, 60.0)
+#: With energy on, the turn-rate limit may bank the relay at most this much at its maximum
+#: speed (load factor 2: the model has no structural limit; solar HALE airframes turn gently).
+MAX_ENERGY_BANK_DEG = 60.0
+
+
 class Airframe(_Model):
     """A Zephyr-class solar HALE airframe. Published: span, mass; the rest assumed (docs/model.md,
-    "Energy": every number, its source or why it was assumed)."""
+    "Energy": every number, its source or why it was assumed, and the ranges allowed)."""
 
-    mass_kg: Annotated[float, Field(gt=0, le=100_000)] = 75.0
-    wingspan_m: Annotated[float, Field(gt=0, le=1000)] = 25.0
-    wing_area_m2: Annotated[float, Field(gt=0, le=10_000)] = 25.0
-    cd0: Annotated[float, Field(gt=0, lt=1)] = 0.015
-    oswald_e: Annotated[float, Field(gt=0, le=1)] = 0.9
-    cl_max: Annotated[float, Field(gt=0, le=5)] = 1.5
-    max_speed_mps: Speed = 40.0
+    mass_kg: Annotated[float, Field(ge=0.1, le=20_000)] = 75.0
+    wingspan_m: Annotated[float, Field(ge=0.3, le=150)] = 25.0
+    wing_area_m2: Annotated[float, Field(ge=0.01, le=2_000)] = 25.0
+    cd0: Annotated[float, Field(ge=0.005, le=0.1)] = 0.015
+    oswald_e: Annotated[float, Field(ge=0.3, le=1)] = 0.9
+    cl_max: Annotated[float, Field(ge=0.3, le=3.5)] = 1.5
+    #: At most 250 m/s: the drag polar is incompressible (Mach 0.85 at 20 km).
+    max_speed_mps: Annotated[float, Field(ge=1, le=250)] = 40.0
     #: Most electrical power the motors can draw.
-    motor_max_w: Annotated[float, Field(gt=0, le=1e7)] = 1500.0
-    propeller_efficiency: Annotated[float, Field(gt=0, le=1)] = 0.85
-    motor_efficiency: Annotated[float, Field(gt=0, le=1)] = 0.95
-    controller_efficiency: Annotated[float, Field(gt=0, le=1)] = 0.97
-    avionics_w: Annotated[float, Field(ge=0, le=1e6)] = 20.0
-    payload_w: Annotated[float, Field(ge=0, le=1e6)] = 50.0  # the relay radio
+    motor_max_w: Annotated[float, Field(ge=1, le=1e6)] = 1500.0
+    propeller_efficiency: Efficiency = 0.85
+    motor_efficiency: Efficiency = 0.95
+    controller_efficiency: Efficiency = 0.97
+    avionics_w: Annotated[float, Field(ge=0, le=1e5)] = 20.0
+    payload_w: Annotated[float, Field(ge=0, le=1e5)] = 50.0  # the relay radio
     min_altitude_m: Annotated[float, Field(ge=0, le=80_000)] = 15_000.0
     max_altitude_m: Annotated[float, Field(gt=0, le=80_000)] = 23_000.0
     #: Below this altitude the relay is lost and the run ends (default: min_altitude_m).
     floor_altitude_m: Annotated[float, Field(ge=0, le=80_000)] | None = None
+
+    @model_validator(mode="after")
+    def _aspect_ratio(self) -> Airframe:
+        low, high = ASPECT_RATIO_RANGE
+        if not low <= self.aspect_ratio <= high:
+            raise ValueError(
+                f"wingspan_m = {self.wingspan_m} and wing_area_m2 = {self.wing_area_m2} give an "
+                f"aspect ratio (span^2 / area) of {self.aspect_ratio:.3g}, outside [{low:g}, {high:g}]: "
+                "change one of them"
+            )
+        return self
 
     @property
     def aspect_ratio(self) -> float:
@@ -225,25 +248,32 @@ class Airframe(_Model):
     def floor_m(self) -> float:
         return self.min_altitude_m if self.floor_altitude_m is None else self.floor_altitude_m
 
+    @property
+    def efficiency(self) -> float:
+        """Shaft power per watt the motors draw (propeller x motor x controller)."""
+        return self.propeller_efficiency * self.motor_efficiency * self.controller_efficiency
+
 
 class Battery(_Model):
     #: 20 kg of cells at 400 Wh/kg (assumed mass; the specific energy is published).
     capacity_wh: Annotated[float, Field(gt=0, le=1e8)] = 8_000.0
-    charge_efficiency: Annotated[float, Field(gt=0, le=1)] = 0.95
-    discharge_efficiency: Annotated[float, Field(gt=0, le=1)] = 0.95
+    #: At least 50 %: the low end quoted for lead-acid; lithium cells do 90-99 %.
+    charge_efficiency: Annotated[float, Field(ge=0.5, le=1)] = 0.95
+    discharge_efficiency: Annotated[float, Field(ge=0.5, le=1)] = 0.95
     #: Above taper_soc the charge power it accepts falls exponentially, to taper_end_fraction
     #: of the offered power at full (AtlantikSolar's charge limiter).
-    taper_soc: Annotated[float, Field(gt=0, lt=1)] = 0.9
-    taper_end_fraction: Annotated[float, Field(gt=0, le=1)] = 0.02
+    taper_soc: Annotated[float, Field(ge=0.5, le=0.99)] = 0.9
+    taper_end_fraction: Annotated[float, Field(ge=0.001, le=1)] = 0.02
     initial_soc: Annotated[float, Field(ge=0, le=1)] = 1.0
 
 
 class Panel(_Model):
-    area_m2: Annotated[float, Field(ge=0, le=10_000)] = 20.0
-    cell_efficiency: Annotated[float, Field(gt=0, le=1)] = 0.223
-    mppt_efficiency: Annotated[float, Field(gt=0, le=1)] = 0.96
+    area_m2: Annotated[float, Field(ge=0, le=2_000)] = 20.0
+    #: At most 50 %: above every solar cell made (the record, concentrated, is 47.6 %).
+    cell_efficiency: Annotated[float, Field(ge=0.01, le=0.5)] = 0.223
+    mppt_efficiency: Efficiency = 0.96
     #: Loss from the panels following the wing's camber (AtlantikSolar).
-    camber_factor: Annotated[float, Field(gt=0, le=1)] = 0.95
+    camber_factor: Efficiency = 0.95
 
 
 class Energy(_Model):
@@ -360,7 +390,64 @@ class Scenario(_Model):
                     f"there, {top:.1f} m/s, is above max_speed_mps = {a.max_speed_mps} (lower the ceiling, "
                     "or raise wing_area_m2, cl_max or max_speed_mps)"
                 )
+            self._check_flight_envelope()
         return self
+
+    def _check_flight_envelope(self) -> None:
+        """ValueError naming the keys to change unless the airframe flies sanely everywhere in its
+        band (docs/model.md, "Energy", "What an airframe must do"): the turn-rate limit banks it
+        at most MAX_ENERGY_BANK_DEG at its maximum speed; the motors hold level flight at the
+        least-power speed at the ceiling and at min_altitude_m; they cannot climb it faster than
+        it flies; its glide, motors off, is never steeper than 1 in 1. With these every state is
+        finite and one period moves it at most max_speed_mps x control_period_s up or down."""
+        from relaysim import energy as E  # lazy: validation needs no numba
+        from relaysim.atmosphere import density_kgm3
+
+        assert self.energy is not None and self.relay.max_turn_rate_rad_s is not None
+        a = self.energy.airframe
+        c = E.pack(self, 0.0)
+        ka, kb, kstall, weight = c[E.KA], c[E.KB], c[E.KSTALL], c[E.WEIGHT]
+        v_max, omega = a.max_speed_mps, self.relay.max_turn_rate_rad_s
+        g = 9.80665
+        bank = math.degrees(math.atan(omega * v_max / g))
+        if bank > MAX_ENERGY_BANK_DEG:
+            raise ValueError(
+                f"relay.max_turn_rate_deg_s: the turn-rate limit, {math.degrees(omega):.3g} deg/s, banks the "
+                f"relay {bank:.1f} deg at energy.airframe.max_speed_mps = {v_max}; with energy on at most "
+                f"{MAX_ENERGY_BANK_DEG:g} deg (load factor 2): lower relay.bank_angle_deg or "
+                "max_turn_rate_deg_s, or raise relay.speed_mps (the turn rate is set at that speed)"
+            )
+        shaft = a.motor_max_w * a.efficiency
+        for key, z in (("max_altitude_m", a.max_altitude_m), ("min_altitude_m", a.min_altitude_m)):
+            rho = float(density_kgm3(z))
+            v = min(float(E.min_power_speed(ka, kb, kstall, rho)), v_max)
+            need = float(E.drag_power(v, 1.0, ka, kb, rho))
+            if need > shaft:
+                raise ValueError(
+                    f"the airframe cannot fly level at its {key} = {z}: at its least-power speed there, "
+                    f"{v:.1f} m/s, it needs {need:.4g} W of shaft power, more than its motors give "
+                    f"(energy.airframe.motor_max_w x the propeller, motor and controller efficiencies = "
+                    f"{shaft:.4g} W); raise motor_max_w or the efficiencies, or lower mass_kg, cd0 or {key}"
+                )
+        v_floor = float(E.stall_speed(kstall, float(density_kgm3(a.floor_m))))
+        if shaft / weight >= v_floor:
+            raise ValueError(
+                f"energy.airframe.motor_max_w = {a.motor_max_w} could climb the relay at up to "
+                f"{shaft / weight:.3g} m/s, faster than it flies (its stall speed at the floor altitude is "
+                f"{v_floor:.3g} m/s): lower motor_max_w or raise mass_kg"
+            )
+        rho_top, rho_floor = float(density_kgm3(a.max_altitude_m)), float(density_kgm3(a.floor_m))
+        v_top = float(E.stall_speed(kstall, rho_top))
+        for v, z, rho in ((v_top, a.max_altitude_m, rho_top), (v_max, a.max_altitude_m, rho_top),
+                          (v_max, a.floor_m, rho_floor)):  # fmt: skip
+            n = math.sqrt(1.0 + (omega * v / g) ** 2)  # the turn at the limit: the steepest glide
+            sink = float(E.drag_power(v, n, ka, kb, rho)) / weight
+            if not sink < v:
+                raise ValueError(
+                    f"the airframe would glide steeper than 1 in 1 at {v:.1f} m/s and {z} m: it sinks "
+                    f"{sink:.3g} m/s with the motors off (lift-to-drag ratio {v / sink:.2g}); lower "
+                    "energy.airframe.max_speed_mps or cd0, or raise mass_kg, oswald_e or the aspect ratio"
+                )
 
     # Derived values -------------------------------------------------------------------------
 

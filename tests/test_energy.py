@@ -328,7 +328,7 @@ def test_bad_commands_fail_the_run_in_one_line(tmp_path):
         (["start_utc=0001-01-01T00:00:00+01:00"], "out of range in UTC"),
         (["start_utc=9999-12-31T23:00:00-05:00"], "out of range in UTC"),
         (["energy={}", *NIGHT, "energy.airframe.max_altitude_m=30000"], "cannot fly at its max_altitude_m"),
-        (["energy={}", *NIGHT, "energy.airframe.cl_max=1e-6"], "stall speed there"),
+        (["energy={}", *NIGHT, "energy.airframe.cl_max=0.5"], "stall speed there"),  # 46 m/s at 23 km
     ],
 )
 def test_more_bad_energy_scenarios_are_one_line_errors(overrides, message):
