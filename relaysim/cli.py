@@ -18,8 +18,10 @@ import yaml
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 from rich.table import Table
+from rich.text import Text
 
 from relaysim import __version__
+from relaysim.display import escaped, one_line
 from relaysim.errors import RelaysimError
 
 out = Console()
@@ -34,7 +36,7 @@ class _Cli(click.Group):
         try:
             return super().invoke(ctx)
         except RelaysimError as exc:
-            click.echo(f"error: {exc}", err=True)
+            click.echo(f"error: {one_line(exc)}", err=True)
             ctx.exit(1)
         except KeyboardInterrupt:
             click.echo("interrupted", err=True)
@@ -146,6 +148,26 @@ def _options(strategies: list[str], policy_fn: str | None, policy_model: str | N
     return {"policy": given} if given else {}
 
 
+def _load_named(path, overrides, imports):
+    """The scenario with its ``--set`` overrides and a note to print once it has run: when the
+    overrides change the configuration (and do not name it), it is stored under a name of its
+    own (relaysim.identity)."""
+    from relaysim.identity import overridden_name
+    from relaysim.loading import load_scenario, scenario_from_dict
+
+    s = load_scenario(path, overrides, imports=imports)
+    if not overrides or any(item.partition("=")[0].strip() == "name" for item in overrides):
+        return s, ""  # nothing overridden, or the name chosen
+    name = overridden_name(s, load_scenario(path, (), imports=imports))
+    if name is None:
+        return s, ""
+    note = (
+        f"note: the --set values change the configuration, so its results are stored as scenario "
+        f"'{name}' (one scenario name, one configuration; --set name=NAME names it)"
+    )
+    return scenario_from_dict({**s.model_dump(), "name": name}), note
+
+
 def _scenario_options(f):
     f = click.option(
         "--set",
@@ -181,7 +203,7 @@ def run(scenario, strategy, seed, overrides, out_dir, mode, quiet, policy_fn, po
     from relaysim.loading import find_scenario, load_scenario
 
     path = find_scenario(scenario)
-    s = load_scenario(path, overrides, imports=(strategy,) if strategy else ())
+    s, note = _load_named(path, overrides, (strategy,) if strategy else ())
     options = _options([strategy or s.strategy], policy_fn, policy_model).get(strategy or s.strategy)
     total = s.duration.control_periods
     started = time.perf_counter()
@@ -215,6 +237,16 @@ def run(scenario, strategy, seed, overrides, out_dir, mode, quiet, policy_fn, po
             )
     if not quiet:
         _print_summary(result, path)
+        if note:
+            err.print(note, highlight=False, markup=False, soft_wrap=True)
+
+
+def _counted(reasons) -> str:
+    """``reason (count), ...`` in order of first appearance."""
+    counts: dict[str, int] = {}
+    for reason in reasons:
+        counts[reason] = counts.get(reason, 0) + 1
+    return ", ".join(f"{reason} ({n})" for reason, n in counts.items())
 
 
 def _clock(seconds: float) -> str:
@@ -250,7 +282,7 @@ def _print_summary(r, path) -> None:
     t = Table(title=f"relaysim run: {r.scenario} / {r.strategy} / seed {r.seed}", show_header=False)
     t.add_column("what", style="bold")
     t.add_column("value", justify="right")
-    t.add_row("scenario file", str(path))
+    t.add_row("scenario file", Text(escaped(path)))  # Text: a file name is not markup
     t.add_row("control periods", f"{r.periods:,} ({r.summary['duration_s']:,.0f} s simulated)")
     t.add_row("mean throughput (psi)", f"{r.mean_throughput_bps:.4f} bit/s")
     t.add_row("mean planned throughput", f"{r.mean_planned_throughput_bps:.4f} bit/s")
@@ -264,7 +296,12 @@ def _print_summary(r, path) -> None:
     t.add_row("mode", f"{r.summary['mode']}: {r.summary['mode_reason']}")
     t.add_row("wall time", f"{r.wall_s:.2f} s ({r.summary['us_per_period']:.2f} µs / period)")
     out.print(t)
-    out.print(f"results: {r.out_dir}/ (tables trace, links, summary, link_summary; runs/)", soft_wrap=True)
+    out.print(
+        f"results: {escaped(r.out_dir)}/ (tables trace, links, summary, link_summary; runs/)",
+        soft_wrap=True,
+        markup=False,
+        highlight=False,
+    )
 
 
 @cli.command()
@@ -326,12 +363,12 @@ def compare(
 
     scheduler = _scheduler(executor, scheduler)
     from relaysim import registry
-    from relaysim.experiment import check_strategies
+    from relaysim.experiment import ORACLE_NOTE, check_strategies
     from relaysim.experiment import compare as compare_runs
     from relaysim.loading import find_scenario, load_scenario
 
     strategies = [n.strip() for n in names.split(",") if n.strip()]
-    s = load_scenario(find_scenario(scenario), overrides, imports=strategies)
+    s, note = _load_named(find_scenario(scenario), overrides, strategies)
     if len(strategies) < 2:
         raise click.UsageError("give at least two strategies, e.g. --strategies fixed,capf")
     check_strategies(strategies)
@@ -379,13 +416,22 @@ def compare(
         t.add_column(col, justify="right")
     for row in table.itertuples():
         t.add_row(
-            row.strategy,
+            f"{row.strategy} *" if row.oracle else row.strategy,
             f"{row.mean_throughput_bps:.4f} [{row.ci_low:.4f}, {row.ci_high:.4f}]",
             f"{row.gain_pct:+.2f} [{row.gain_ci_low:+.2f}, {row.gain_ci_high:+.2f}]",
-            f"{row.advantage_ratio:.3f}",
+            f"{row.advantage_ratio:.3f} ({row.advantage_ticks:,} periods)",
         )
+    if table.oracle.any():
+        t.caption = f"* {ORACLE_NOTE}"
     Console(width=max(out.width, 100)).print(t)  # four wide columns
-    out.print(f"results: {out_dir}/ (comparison table: {path})", soft_wrap=True)
+    if note:
+        err.print(note, highlight=False, markup=False, soft_wrap=True)
+    out.print(
+        f"results: {escaped(out_dir)}/ (comparison table: {escaped(path)})",
+        soft_wrap=True,
+        markup=False,
+        highlight=False,
+    )
 
 
 @cli.command()
@@ -431,14 +477,29 @@ def sweep(
 
     scheduler = _scheduler(executor, scheduler)
     from relaysim import registry
-    from relaysim.experiment import plan_sweep, run_status, run_sweep, sweep_table, write_sweep_table
+    from relaysim.experiment import (
+        check_runs,
+        load_sweep,
+        plan_sweep,
+        run_status,
+        run_sweep,
+        sweep_table,
+        write_sweep_table,
+    )
 
-    runs = plan_sweep(sweep_file)
-    options = _options(sorted({r.strategy for r in runs}), policy_fn, policy_model)
-    for name in sorted({r.strategy for r in runs}):
+    strategies = load_sweep(sweep_file)[0]["strategies"]
+    options = _options(sorted(strategies), policy_fn, policy_model)
+    for name in sorted(strategies):
         registry.load(name)
+    runs = plan_sweep(sweep_file, options)
+    check_runs(runs, options)  # before anything runs, and in a dry run
     status = [run_status(out_dir, r) for r in runs]
-    out.print(f"sweep {sweep_file}: {len(runs)} runs ({status.count('complete')} already complete)")
+    stale = f", {status.count('stale')} stale: run again" if "stale" in status else ""
+    out.print(
+        f"sweep {escaped(sweep_file)}: {len(runs)} runs ({status.count('complete')} already complete{stale})",
+        markup=False,
+        highlight=False,
+    )
     if dry_run:
         out.print(sweep_table(runs).assign(status=status).to_string(index=False))
         return
@@ -455,8 +516,11 @@ def sweep(
         f"done {len(report['done'])}, skipped {len(report['skipped'])} (complete), "
         f"failed {len(report['failed'])}"
     )
+    reasons = _counted(reason for _, reason in report["stale"])
+    if reasons:
+        out.print(f"  re-ran {len(report['stale'])} stale runs: {reasons}", soft_wrap=True)
     for run_id, error in report["failed"]:
-        out.print(f"  failed {run_id}: {error}", soft_wrap=True)
+        out.print(f"  failed {run_id}: {one_line(error)}", soft_wrap=True, markup=False, highlight=False)
     if report["failed"]:
         raise SystemExit(1)
 
@@ -789,7 +853,7 @@ def report(results, out_dir, baseline, metric):
     from relaysim.report import build_report
 
     page = build_report(results, out_dir, baseline, metric)
-    out.print(f"report: {page}", soft_wrap=True)
+    out.print(f"report: {escaped(page)}", soft_wrap=True, markup=False, highlight=False)
 
 
 @cli.group(invoke_without_command=True)
@@ -835,7 +899,7 @@ def schema():
 
 
 def _warning_line(message, category, filename, lineno, file=None, line=None) -> None:
-    click.echo(f"warning: {message}", err=True)
+    click.echo(f"warning: {one_line(message)}", err=True)
 
 
 def main() -> None:
@@ -848,10 +912,10 @@ def main() -> None:
         code = cli.main(prog_name="relaysim", standalone_mode=False)
     except click.UsageError as exc:
         where = exc.ctx.command_path if exc.ctx is not None else "relaysim"
-        click.echo(f"error: {exc.format_message()} (see '{where} --help')", err=True)
+        click.echo(f"error: {one_line(exc.format_message())} (see '{where} --help')", err=True)
         sys.exit(exc.exit_code)
     except click.ClickException as exc:
-        click.echo(f"error: {exc.format_message()}", err=True)
+        click.echo(f"error: {one_line(exc.format_message())}", err=True)
         sys.exit(exc.exit_code)
     except (KeyboardInterrupt, click.exceptions.Abort):
         click.echo("interrupted", err=True)

@@ -569,6 +569,28 @@ def plan_sweep(path: str | Path, options: dict[str, dict] | None = None) -> list
     return runs
 
 
+def check_runs(runs: list[PlannedRun], options: dict[str, dict] | None = None) -> None:
+    """Build every strategy of every point once, as its runs will, so a parameter a file may not
+    give (one that loads code), a bad value or a strategy whose constructor fails is one line
+    before anything runs (and in a ``--dry-run``), not a failed run per seed."""
+    from relaysim import registry
+    from relaysim.engine.run import check_strategy_params
+    from relaysim.errors import RelaysimError
+
+    seen: set[tuple[str, str]] = set()
+    for run in runs:
+        if (run.scenario_json, run.strategy) in seen:
+            continue
+        seen.add((run.scenario_json, run.strategy))
+        s = Scenario.model_validate_json(run.scenario_json)
+        where = f"at {run.point}" if run.point else f"scenario {s.name}"
+        try:
+            check_strategy_params(s)
+            registry.create(run.strategy, s.params_for(run.strategy), (options or {}).get(run.strategy))
+        except RelaysimError as exc:
+            raise type(exc)(f"sweep {where}: {exc}") from None
+
+
 def sweep_table(runs: list[PlannedRun]) -> pd.DataFrame:
     """The sweep table: one row per planned run (``run_id``, ``strategy``, ``seed``) and a
     ``param.<key>`` column per swept key, to join with the result tables on ``run_id``.

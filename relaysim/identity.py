@@ -179,7 +179,8 @@ def run_id(scenario_json: str, strategy: str, seed: int, options: dict[str, Any]
     doc = json.loads(scenario_json)
     params = (doc.get("strategy_params") or {}).get(strategy, {})
     # The document's own strategy and seed are the defaults the run's replace.
-    doc = {k: v for k, v in doc.items() if k not in ("strategy", "seed")}
+    # (Both modes give bit-identical results: the mode is not part of a run's identity.)
+    doc = {k: v for k, v in doc.items() if k not in ("strategy", "seed", "mode")}
     key = [doc, strategy, params, seed, options_identity(options), code]
     return _digest(key)
 

@@ -169,6 +169,11 @@ class Recorder:
         """Take the partition's lock and create the run's folders aside (see the module
         docstring); the partition itself is not touched until the run ends."""
         with self._io("cannot write results to"):
+            if self.out.is_symlink() and not self.out.exists():
+                raise ResultsError(
+                    f"{self.out} is a symbolic link to {os.readlink(self.out)}, which does not exist; "
+                    "create that folder or give another --out"
+                )
             self.out.mkdir(parents=True, exist_ok=True)
             probe = self.out / f".relaysim-write-test-{os.getpid()}"
             probe.write_bytes(b"")
@@ -320,7 +325,7 @@ class Recorder:
         with contextlib.suppress(Exception):
             self._flush()
         try:
-            self._manifest("failed", error=str(error), files=self._files())
+            self._manifest("failed", error=failure(error), files=self._files())
         except Exception:  # noqa: BLE001 - a full disk: no manifest rather than a stale "running" one
             with contextlib.suppress(OSError):
                 (self._folder("runs") / "manifest.json").unlink()
@@ -398,6 +403,14 @@ class Recorder:
         }
         path = self._folder("runs") / "manifest.json"
         write_atomic(path, lambda f: f.write(json.dumps(doc, indent=2, default=str).encode()))
+
+
+def failure(error: BaseException) -> str:
+    """What a failed run's manifest says of its error: never empty (Ctrl-C's message is)."""
+    text = str(error).strip()
+    if isinstance(error, KeyboardInterrupt):
+        return f"interrupted (KeyboardInterrupt){': ' + text if text else ''}"
+    return text or type(error).__name__
 
 
 def run_status_at(out: Path, part: str) -> str:
