@@ -8,6 +8,8 @@ import shutil
 import subprocess
 import sys
 import textwrap
+import tomllib
+from importlib import metadata
 from pathlib import Path
 
 import pytest
@@ -311,3 +313,17 @@ def test_a_namespace_package_is_keyed_on_its_sources(tmp_path, monkeypatch):
     compiled._package_folder.cache_clear()
     after = compiled.cache_folder("keyed_namespace_pkg.helpers")
     assert before != after and not before.name.endswith("-unhashed")
+
+
+def test_numba_and_simpy_are_capped_at_the_releases_tested():
+    """The engine relies on private numba APIs (README: Dependencies): pyproject caps numba and
+    simpy, and the suite runs with versions inside the caps (the CI gets the newest allowed)."""
+    from packaging.requirements import Requirement
+
+    project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
+    requirements = {r.name: r for r in map(Requirement, project["dependencies"])}
+    for name in ("numba", "simpy"):
+        spec = requirements[name].specifier
+        assert any(s.operator == "<" for s in spec), f"{name} has no upper bound"
+        assert any(s.operator == ">=" for s in spec), f"{name} has no lower bound"
+        assert spec.contains(metadata.version(name)), (name, metadata.version(name), str(spec))
