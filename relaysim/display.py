@@ -13,9 +13,11 @@ _LONG_NUMBER = re.compile(r"\d{25,}")
 
 def escaped(text: object) -> str:
     """``text`` with control characters shown as ``\\x1b``-style escapes (newlines and tabs too)."""
-    return _CONTROL.sub(lambda m: m.group().encode("unicode_escape").decode(), str(text)).replace(
-        "\n", "\\n"
-    ).replace("\t", "\\t")
+    return (
+        _CONTROL.sub(lambda m: m.group().encode("unicode_escape").decode(), str(text))
+        .replace("\n", "\\n")
+        .replace("\t", "\\t")
+    )
 
 
 def _shorten(match: re.Match) -> str:

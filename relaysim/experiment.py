@@ -216,7 +216,8 @@ def _oracle_flags(summary: pd.DataFrame) -> dict[str, bool]:
     """Whether each strategy of a summary ran with the oracle (False where not recorded)."""
     if "oracle" not in summary.columns or summary.empty:
         return {}
-    return summary.groupby("strategy")["oracle"].agg(lambda v: bool(v.fillna(False).astype(bool).any())).to_dict()
+    flags = summary.groupby("strategy")["oracle"]
+    return flags.agg(lambda v: bool(v.fillna(False).astype(bool).any())).to_dict()
 
 
 def metric_columns(metric: str) -> tuple[str, str]:

@@ -200,7 +200,8 @@ class Recorder:
         create the run's staging folder, both under the scenario's lock (so two runs of
         different configurations started at once cannot both pass)."""
         scenario_key = hashlib.sha256(self.scenario_name.encode()).hexdigest()[:16]
-        with FileLock(locks / f"scenario-{scenario_key}.lock", timeout=60), self._io("cannot write results to"):
+        lock = FileLock(locks / f"scenario-{scenario_key}.lock", timeout=60)
+        with lock, self._io("cannot write results to"):
             check_folder(self.out, self.part, self.resolved_scenario, self.scenario_name, self.strategy)
             self._make_stage(key)
 

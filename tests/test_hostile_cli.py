@@ -13,7 +13,7 @@ from relaysim.display import escaped, one_line
 from relaysim.engine import simulate
 from tests.conftest import register_plugins, run_cli
 
-FRAGILE = '''
+FRAGILE = """
 import numpy as np
 
 from relaysim.strategy import Decision, Strategy
@@ -27,7 +27,7 @@ class Fragile(Strategy):
 
     def decide(self, obs):
         return Decision(heading=(1.0, 0.0))
-'''
+"""
 
 
 @pytest.fixture
@@ -49,7 +49,9 @@ def _sweep(tmp_path, tiny_dict, strategies, settings=()):
 
 def test_a_dry_run_refuses_policy_parameters_from_a_file(tmp_path, tiny_dict):
     sweep = _sweep(tmp_path, tiny_dict, ["policy"], ["strategy_params.policy.policy=os:getcwd"])
-    done = run_cli("sweep", sweep, "--dry-run", "--policy", "tests.rl_policies:straight", "--out", str(tmp_path / "o"))
+    done = run_cli(
+        "sweep", sweep, "--dry-run", "--policy", "tests.rl_policies:straight", "--out", str(tmp_path / "o")
+    )
     assert done.returncode == 1 and "'policy' loads code, so a file cannot give it" in done.stderr
     assert done.stderr.count("\n") == 1 and not (tmp_path / "o").exists()
 
@@ -78,7 +80,9 @@ def test_a_dangling_link_as_out_is_named(tmp_path, tiny_file):
 
 
 def test_a_huge_number_is_not_echoed_whole(tmp_path, tiny_file):
-    done = run_cli("run", str(tiny_file), "--out", str(tmp_path / "o"), "-q", "--set", f"relay.speed_mps={'9' * 150}")
+    done = run_cli(
+        "run", str(tiny_file), "--out", str(tmp_path / "o"), "-q", "--set", f"relay.speed_mps={'9' * 150}"
+    )
     assert done.returncode == 1 and "99999999...(150 digits)" in done.stderr and "9" * 30 not in done.stderr
 
 

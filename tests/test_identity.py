@@ -93,7 +93,9 @@ def test_set_overrides_store_another_configuration_under_its_own_name(tiny_file,
     first = run_cli("run", str(tiny_file), "--out", out, "--set", "channel.k_factor_gs_db=3")
     again = run_cli("run", str(tiny_file), "--out", out, "-s", "fixed", "--set", "channel.k_factor_gs_db=3")
     plain = run_cli("run", str(tiny_file), "--out", out, "-q", "--set", "record.every_periods=20")
-    named = run_cli("run", str(tiny_file), "--out", out, "-q", "--set", "name=k3", "--set", "channel.k_factor_gs_db=3")
+    named = run_cli(
+        "run", str(tiny_file), "--out", out, "-q", "--set", "name=k3", "--set", "channel.k_factor_gs_db=3"
+    )
     assert all(p.returncode == 0 for p in (first, again, plain, named)), first.stderr + again.stderr
     names = sorted(p.name for p in (tmp_path / "o" / "summary").iterdir())
     derived = [n for n in names if n.startswith("scenario=tiny.")]
@@ -161,7 +163,7 @@ def test_the_oracle_is_flagged_in_the_comparison(tiny_file, tmp_path):
     assert table.oracle.to_dict() == {"static-best": True, "fixed": False}
 
 
-PLUGIN = '''
+PLUGIN = """
 import math
 
 from relaysim.strategy import Decision, Strategy
@@ -176,7 +178,7 @@ class Turn(Strategy):
 
 
 TURN = 0.001
-'''
+"""
 
 
 def test_a_resumed_sweep_reruns_what_the_code_or_options_made_stale(tiny_dict, tmp_path, monkeypatch):
