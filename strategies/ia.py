@@ -17,7 +17,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from .planning import ModelBasedPlanner, Objective
+from .planning import MAX_EVALUATIONS, MAX_HORIZON_S, ModelBasedPlanner, Objective, evaluations, real, whole
 
 
 class Ia(ModelBasedPlanner):
@@ -34,10 +34,13 @@ class Ia(ModelBasedPlanner):
         **kw,
     ) -> None:
         super().__init__(**kw)
-        if not (isinstance(waypoints, int) and waypoints >= 1):
-            raise ValueError(f"waypoints must be a whole number >= 1, got {waypoints}")
-        if not (waypoint_dt_s > 0 and tol > 0 and isinstance(max_iterations, int) and max_iterations >= 1):
-            raise ValueError("waypoint_dt_s and tol must be positive, max_iterations >= 1")
+        # Each iteration projects the waypoints one by one (in Python) and holds (waypoints, n+1, 2).
+        waypoints = whole(waypoints, "waypoints", 1, 1000)
+        max_iterations = whole(max_iterations, "max_iterations", 1, MAX_EVALUATIONS)
+        evaluations("ia", waypoints * (max_iterations + 1), "waypoints x (max_iterations + 1)")
+        waypoint_dt_s = real(waypoint_dt_s, "waypoint_dt_s", 0.0, MAX_HORIZON_S)
+        if not (tol > 0 and math.isfinite(tol)):
+            raise ValueError(f"tol must be a positive number, got {tol}")
         self.waypoints, self.waypoint_dt_s = waypoints, float(waypoint_dt_s)
         self.tol, self.max_iterations = float(tol), max_iterations
 

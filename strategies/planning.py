@@ -31,6 +31,42 @@ INFO_KEYS = ("target_x_m", "target_y_m", "evals", "decision_s", "objective")
 #: or max-min fair total.
 OBJECTIVES = ("psi", "flow", "fair")
 
+#: Bounds on what one decision may cost, so that a file cannot ask a planner for more memory or
+#: time than a machine has (docs/planners.md, "Bounds"): candidate positions evaluated in one
+#: decision, and in one batch (an array of batch x (n+1) distances, n at most 1000).
+MAX_EVALUATIONS = 10**7
+MAX_BATCH = 10_000
+#: Longest search horizon (and IA waypoint spacing): 11.6 days of flight.
+MAX_HORIZON_S = 1e6
+#: At most the scenario's longest run (relaysim.scenario.MAX_CONTROL_PERIODS).
+MAX_PERIODS = 10**12
+
+
+def whole(value, name: str, low: int, high: int) -> int:
+    """``value`` as a whole number in ``[low, high]`` (not a bool), or ValueError naming ``name``."""
+    if isinstance(value, bool) or not isinstance(value, int | np.integer) or not low <= value <= high:
+        raise ValueError(f"{name} must be a whole number from {low} to {high:,}, got {value!r:.60}")
+    return int(value)
+
+
+def real(value, name: str, low: float, high: float, *, open_low: bool = True) -> float:
+    """``value`` as a finite number in ``(low, high]`` (``[low, high]`` unless ``open_low``; not
+    a bool), or ValueError naming ``name``."""
+    ok = not isinstance(value, bool) and isinstance(value, int | float | np.integer | np.floating)
+    x = float(value) if ok and abs(value) <= 1e308 else math.nan
+    if not ((x > low if open_low else x >= low) and x <= high):
+        interval = f"{'(' if open_low else '['}{low:g}, {high:g}]"
+        raise ValueError(f"{name} must be a number in {interval}, got {value!r:.60}")
+    return x
+
+
+def evaluations(name: str, count: int, what: str) -> None:
+    """ValueError unless one decision's ``count`` evaluations are at most MAX_EVALUATIONS."""
+    if count > MAX_EVALUATIONS:
+        raise ValueError(
+            f"{name}: {what} = {count:,} candidate positions a decision, more than {MAX_EVALUATIONS:,}"
+        )
+
 
 def metric(rates: np.ndarray, objective: str) -> np.ndarray:
     """psi, flow or fair of rates ``(..., n+1)`` (link 0 the ground station), unweighted."""
@@ -103,14 +139,10 @@ class ModelBasedPlanner:
         if objective not in OBJECTIVES:
             raise ValueError(f"objective must be one of {', '.join(OBJECTIVES)}, got {objective!r}")
         self.objective = objective
-        if not (isinstance(replan_every_periods, int) and replan_every_periods >= 1):
-            raise ValueError(f"replan_every_periods must be a whole number >= 1, got {replan_every_periods}")
-        if not (horizon_s > 0 and math.isfinite(horizon_s)):
-            raise ValueError(f"horizon_s must be a positive number, got {horizon_s}")
+        self.replan_every_periods = whole(replan_every_periods, "replan_every_periods", 1, MAX_PERIODS)
+        self.horizon_s = real(horizon_s, "horizon_s", 0.0, MAX_HORIZON_S)
         if not (eps >= 0 and math.isfinite(eps)):
             raise ValueError(f"eps must be a non-negative number, got {eps}")
-        self.replan_every_periods = replan_every_periods
-        self.horizon_s = float(horizon_s)
         self.eps = float(eps)
         self._info = InfoBuffer(INFO_KEYS)
 

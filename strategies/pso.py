@@ -12,7 +12,15 @@ from typing import ClassVar
 
 import numpy as np
 
-from .planning import ModelBasedPlanner, Objective, clip_to_disk
+from .planning import (
+    MAX_BATCH,
+    MAX_EVALUATIONS,
+    ModelBasedPlanner,
+    Objective,
+    clip_to_disk,
+    evaluations,
+    whole,
+)
 
 
 class Pso(ModelBasedPlanner):
@@ -31,10 +39,9 @@ class Pso(ModelBasedPlanner):
         **kw,
     ) -> None:
         super().__init__(**kw)
-        if not (isinstance(particles, int) and particles >= 2):
-            raise ValueError(f"particles must be a whole number >= 2, got {particles}")
-        if not (isinstance(iterations, int) and iterations >= 1):
-            raise ValueError(f"iterations must be a whole number >= 1, got {iterations}")
+        particles = whole(particles, "particles", 2, MAX_BATCH)
+        iterations = whole(iterations, "iterations", 1, MAX_EVALUATIONS)
+        evaluations("pso", particles * (iterations + 1), "particles x (iterations + 1)")
         if not 0 < vmax_fraction <= 1:
             raise ValueError(f"vmax_fraction must be in (0, 1], got {vmax_fraction}")
         self.particles, self.iterations = particles, iterations

@@ -7,11 +7,20 @@ shrink the box by ``shrink`` around it and repeat until the box is smaller than 
 
 from __future__ import annotations
 
+import math
 from typing import ClassVar
 
 import numpy as np
 
-from .planning import ModelBasedPlanner, Objective, clip_to_disk
+from .planning import (
+    MAX_BATCH,
+    MAX_EVALUATIONS,
+    ModelBasedPlanner,
+    Objective,
+    clip_to_disk,
+    evaluations,
+    whole,
+)
 
 
 class Rusa(ModelBasedPlanner):
@@ -23,12 +32,13 @@ class Rusa(ModelBasedPlanner):
         self, grid: int = 9, shrink: float = 0.5, min_size_m: float = 50.0, rounds: int = 12, **kw
     ) -> None:
         super().__init__(**kw)
-        if not (isinstance(grid, int) and grid >= 2):
-            raise ValueError(f"grid must be a whole number >= 2, got {grid}")
+        grid = whole(grid, "grid", 2, math.isqrt(MAX_BATCH))  # grid^2 points a round
         if not 0 < shrink < 1:
             raise ValueError(f"shrink must be in (0, 1), got {shrink}")
-        if not (isinstance(rounds, int) and rounds >= 1) or not min_size_m > 0:
-            raise ValueError("rounds must be >= 1 and min_size_m > 0")
+        rounds = whole(rounds, "rounds", 1, MAX_EVALUATIONS)
+        evaluations("rusa", grid * grid * rounds, "grid^2 x rounds")
+        if not (min_size_m > 0 and math.isfinite(min_size_m)):
+            raise ValueError(f"min_size_m must be a positive number, got {min_size_m}")
         self.grid, self.shrink, self.min_size_m, self.rounds = grid, shrink, float(min_size_m), rounds
 
     def search(self, objective: Objective, center: np.ndarray, radius: float, obs) -> np.ndarray:

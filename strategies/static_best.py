@@ -32,6 +32,14 @@ from relaysim.strategy import StrategyContext
 from .fixed import FixedCruise
 from .planning import OBJECTIVES, metric
 
+#: Sampling finer than a millisecond changes nothing (the nodes move millimetres in it), and
+#: the positions sampled are held in memory: at most MAX_POSITIONS node positions (80 MB), the
+#: candidate centres evaluated MAX_CHUNK distances at a time (16 MB an array; one candidate's
+#: at a time when that is more).
+MIN_SAMPLE_EVERY_S = 1e-3
+MAX_POSITIONS = 5_000_000
+MAX_CHUNK = 2_000_000
+
 
 class StaticBest(FixedCruise):
     """Oracle: orbit the best static centre for the run, known in advance (a reference, not a planner)."""
@@ -49,8 +57,10 @@ class StaticBest(FixedCruise):
     ) -> None:
         if objective not in OBJECTIVES:
             raise ValueError(f"objective must be one of {', '.join(OBJECTIVES)}, got {objective!r}")
-        if not (sample_every_s > 0 and math.isfinite(sample_every_s)):
-            raise ValueError(f"sample_every_s must be a positive number, got {sample_every_s}")
+        if not (sample_every_s >= MIN_SAMPLE_EVERY_S and math.isfinite(sample_every_s)):
+            raise ValueError(
+                f"sample_every_s must be a number >= {MIN_SAMPLE_EVERY_S} s, got {sample_every_s}"
+            )
         if not (isinstance(grid, int) and 3 <= grid <= 401):
             raise ValueError(f"grid must be an integer from 3 to 401, got {grid!r}")
         super().__init__(radius_m=radius_m, convergence_gain=convergence_gain)
@@ -76,15 +86,26 @@ class StaticBest(FixedCruise):
     def best_center(self, ctx: StrategyContext) -> tuple[tuple[float, float], float]:
         """(centre, predicted J there)."""
         assert ctx.oracle is not None
-        count = max(2, int(ctx.oracle.duration_s / self.sample_every_s) + 1)
-        times = np.linspace(0.0, ctx.oracle.duration_s, count)
+        duration, nodes = ctx.oracle.duration_s, len(ctx.node_ids)
+        count = max(2, int(duration / self.sample_every_s) + 1)
+        if count * nodes > MAX_POSITIONS:
+            least = duration * nodes / (MAX_POSITIONS - nodes)
+            unit = 10.0 ** (math.floor(math.log10(least)) - 2)  # rounded up to 3 significant digits
+            raise ValueError(
+                f"sample_every_s = {self.sample_every_s} would sample {nodes} nodes {count:,} times over the "
+                f"run's {duration:g} s, more than {MAX_POSITIONS:,} positions: use sample_every_s >= "
+                f"{math.ceil(least / unit) * unit:.3g}"
+            )
+        times = np.linspace(0.0, duration, count)
         node_xy = ctx.oracle.positions(times)  # (T, n+1, 2)
         pts = np.concatenate([node_xy.reshape(-1, 2), np.asarray(ctx.relay_start_xy_m)[None, :]])
         lo, hi = pts.min(axis=0), pts.max(axis=0)
         xs = np.linspace(lo[0], hi[0], self.grid)
         ys = np.linspace(lo[1], hi[1], self.grid)
         cand = np.stack(np.meshgrid(xs, ys, indexing="ij"), axis=-1).reshape(-1, 2)
-        values = np.concatenate([self.average(ctx, c, node_xy) for c in np.array_split(cand, 64)])
+        per_chunk = max(1, MAX_CHUNK // (count * nodes))  # candidates a chunk (64 chunks at least)
+        chunks = np.array_split(cand, max(64, -(-len(cand) // per_chunk)))
+        values = np.concatenate([self.average(ctx, c, node_xy) for c in chunks])
         # Tie-breaker: J is piecewise constant; prefer the centre of a plateau (nearer the mean of
         # the nodes' positions), without changing which plateau is best.
         spread = float(np.hypot(*(hi - lo))) or 1.0

@@ -15,8 +15,10 @@ from typing import ClassVar
 
 import numpy as np
 
-from .planning import ModelBasedPlanner, Objective, clip_to_disk
+from .planning import ModelBasedPlanner, Objective, clip_to_disk, real, whole
 
+#: The longest first step: half the Earth's circumference.
+MAX_STEP_M = 2e7
 _DIRS = np.array([(np.cos(a), np.sin(a)) for a in np.arange(8) * np.pi / 4])
 
 
@@ -36,14 +38,13 @@ class Tabu(ModelBasedPlanner):
         **kw,
     ) -> None:
         super().__init__(**kw)
+        step_m = real(step_m, "step_m", 0.0, MAX_STEP_M)
         if not (step_m > min_step_m > 0):
             raise ValueError(f"need step_m > min_step_m > 0, got {step_m}, {min_step_m}")
-        if not (isinstance(tabu_size, int) and tabu_size >= 1):
-            raise ValueError(f"tabu_size must be a whole number >= 1, got {tabu_size}")
-        if not (
-            isinstance(iterations, int) and iterations >= 1 and isinstance(patience, int) and patience >= 1
-        ):
-            raise ValueError("iterations and patience must be whole numbers >= 1")
+        # Each move compares its candidates with every tabu cell: tabu_size x 8 x iterations.
+        tabu_size = whole(tabu_size, "tabu_size", 1, 1000)
+        iterations = whole(iterations, "iterations", 1, 100_000)
+        patience = whole(patience, "patience", 1, 100_000)
         self.step_m, self.min_step_m = float(step_m), float(min_step_m)
         self.tabu_size, self.iterations, self.patience = tabu_size, iterations, patience
         self.require_range = bool(require_range)

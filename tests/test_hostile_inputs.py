@@ -293,3 +293,85 @@ def test_a_sweep_file_may_use_merge_keys(tmp_path):
     path = tmp_path / "sweep.yaml"
     path.write_text("base: paper-s2\ngrid: &g {relay.speed_mps: [20.0, 25.0]}\nzipped: {<<: *g}\n")
     assert read_yaml(path, "sweep")["zipped"] == {"relay.speed_mps": [20.0, 25.0]}
+
+
+# 3. Strategy parameters that would exhaust memory or time ------------------------------------
+
+
+def refused_params(name: str, params: dict) -> str:
+    from relaysim import registry
+    from relaysim.errors import StrategyLoadError
+
+    with pytest.raises(StrategyLoadError) as info:
+        registry.create(name, params)
+    assert "\n" not in str(info.value)
+    return str(info.value)
+
+
+def test_static_best_sampling_finer_than_a_millisecond_is_refused_when_read():
+    # From a file: 1e-6 s over paper-s2's 60000 s is 6e10 samples (a MemoryError after 80 s).
+    from relaysim.engine.run import check_strategy_params
+    from relaysim.errors import StrategyLoadError
+
+    s = load_scenario(find_scenario("paper-s2"), ["strategy_params.static-best.sample_every_s=1e-6"])
+    with pytest.raises(StrategyLoadError, match="sample_every_s must be a number >= 0.001 s, got 1e-06"):
+        check_strategy_params(s)
+
+
+def test_static_best_refuses_more_samples_than_memory_allows_before_sampling(tmp_path):
+    # paper-s2 runs 6e6 x 0.01 = 60000 s; 1 ms sampling is 6e7 + 1 samples of 4 nodes, above
+    # 5e6 positions; the least interval that fits is 60000 * 4 / (5e6 - 4) = 0.048000038 s,
+    # rounded up to 0.0481.
+    from relaysim.engine import simulate
+    from relaysim.errors import StrategyRuntimeError
+
+    s = load_scenario(find_scenario("paper-s2"), ["strategy_params.static-best.sample_every_s=0.001"])
+    with pytest.raises(StrategyRuntimeError) as info:
+        simulate(s, strategy="static-best", out_dir=tmp_path)
+    message = str(info.value)
+    assert "would sample 4 nodes 60,000,001 times over the run's 60000 s" in message
+    assert message.endswith("use sample_every_s >= 0.0481") and "\n" not in message
+
+
+@pytest.mark.parametrize(
+    ("name", "params", "problem"),
+    [
+        ("pso", {"particles": 10**9}, "particles must be a whole number from 2 to 10,000"),
+        ("pso", {"iterations": 10**12}, "iterations must be a whole number from 1 to 10,000,000"),
+        ("pso", {"particles": 1000, "iterations": 10_000}, "particles x (iterations + 1) = 10,001,000"),
+        ("rusa", {"grid": 101}, "grid must be a whole number from 2 to 100"),
+        ("rusa", {"grid": 100, "rounds": 1001}, "grid^2 x rounds = 10,010,000"),
+        ("ia", {"waypoints": 10**6}, "waypoints must be a whole number from 1 to 1,000"),
+        (
+            "ia",
+            {"waypoints": 1000, "max_iterations": 10_000},
+            "waypoints x (max_iterations + 1) = 10,001,000",
+        ),
+        ("ia", {"waypoint_dt_s": 1e300}, "waypoint_dt_s must be a number in (0, 1e+06]"),
+        ("tabu", {"tabu_size": 10**9}, "tabu_size must be a whole number from 1 to 1,000"),
+        ("tabu", {"iterations": 10**12}, "iterations must be a whole number from 1 to 100,000"),
+        ("tabu", {"step_m": math.inf}, "step_m must be a number in (0, 2e+07]"),
+        ("tabu", {"patience": True}, "patience must be a whole number"),
+        ("pso", {"horizon_s": 1e308}, "horizon_s must be a number in (0, 1e+06]"),
+        ("rusa", {"replan_every_periods": 10**13}, "replan_every_periods must be a whole number from 1 to"),
+        ("static-best", {"grid": 402}, "grid must be an integer from 3 to 401"),
+    ],
+)
+def test_planner_parameters_are_bounded(name, params, problem):
+    assert problem in refused_params(name, params)
+
+
+@pytest.mark.parametrize(
+    ("name", "params"),
+    [
+        ("pso", {"particles": 1000, "iterations": 9999}),  # 10^7 evaluations exactly
+        ("pso", {"particles": 10_000, "iterations": 999}),
+        ("rusa", {"grid": 100, "rounds": 1000}),
+        ("ia", {"waypoints": 1000, "max_iterations": 9999}),
+        ("tabu", {"tabu_size": 1000, "iterations": 100_000, "patience": 100_000}),
+    ],
+)
+def test_planner_parameters_at_their_bounds_are_accepted(name, params):
+    from relaysim import registry
+
+    registry.create(name, params)
