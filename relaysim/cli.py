@@ -118,12 +118,22 @@ _JOBS = click.option(
 
 
 def _policy_options(f):
-    """--policy and --policy-model: the trained policy of the ``policy`` strategy. Loading one
-    runs code, so only the command line can give it (docs/security.md)."""
+    """--policy, --policy-model and --trust-policy-model: the trained policy of the ``policy``
+    strategy. A policy function is code and a model file may ask to be unpickled, so only the
+    command line can give them (docs/security.md). The flag is kept in the context for
+    :func:`_options` (so the commands' signatures do not change)."""
+    f = click.option(
+        "--trust-policy-model",
+        is_flag=True,
+        expose_value=False,
+        callback=lambda ctx, param, value: ctx.meta.__setitem__("trust_policy_model", value),
+        help="Load --policy-model with stable-baselines3 itself, which unpickles it and so can run "
+        "any code in it: only for a file you trust (docs/security.md).",
+    )(f)
     f = click.option(
         "--policy-model",
         metavar="PATH",
-        help="For the policy strategy: a stable-baselines3 model file (docs/rl.md).",
+        help="For the policy strategy: a stable-baselines3 model file, read as data (docs/rl.md).",
     )(f)
     f = click.option(
         "--policy",
@@ -138,7 +148,12 @@ def _options(strategies: list[str], policy_fn: str | None, policy_model: str | N
     """The command-line-only parameters of each strategy (``--policy``), checked."""
     if policy_fn and policy_model:
         raise click.UsageError("give --policy or --policy-model, not both")
+    trust = click.get_current_context().meta.get("trust_policy_model", False)
+    if trust and not policy_model:
+        raise click.UsageError("--trust-policy-model is for --policy-model")
     given = {"policy": policy_fn} if policy_fn else {"policy_model": policy_model} if policy_model else {}
+    if trust:
+        given["trust_policy_model"] = True
     if given and "policy" not in strategies:
         raise click.UsageError(
             "--policy and --policy-model are for the policy strategy: add --strategy policy"

@@ -1,5 +1,6 @@
-"""examples/train_ppo.py runs end to end for a few hundred steps (when stable-baselines3 is
-installed; CI does not install torch, so it is skipped there)."""
+"""examples/train_ppo.py runs end to end for a few hundred steps, and its model is compared
+through the safe reader (when stable-baselines3 is installed; CI does not install torch, so it
+is skipped there)."""
 
 import sys
 
@@ -25,5 +26,7 @@ def test_train_ppo_example_trains_saves_and_compares(tmp_path, monkeypatch):
     assert (out / "ppo_relay.zip").is_file()
     summary = pd.read_parquet(out / "results" / "summary")
     assert sorted(set(summary.strategy)) == ["capf", "fixed", "policy"]
-    assert "ppo_relay.zip" in summary[summary.strategy == "policy"].strategy_options.iloc[0]
+    options = summary[summary.strategy == "policy"].strategy_options.iloc[0]
+    assert "ppo_relay.zip" in options
+    assert "trust_policy_model" not in options  # read as data, never unpickled (docs/security.md)
     assert sys.modules.get("stable_baselines3") is not None
