@@ -18,10 +18,17 @@ reward is the mean over the step of ``psi``, ``flow`` or ``fair`` (docs/model.md
 ``energy_penalty`` times the mean electrical power in kW. ``terminated``: the relay was lost
 (below its floor altitude, energy on); ``truncated``: the scenario's duration is over (and
 ``max_episode_steps`` when given to ``gymnasium.make``). Nothing is written to disk.
+
+``render_mode``: None (the default: nothing drawn) or ``"ansi"`` (``render()`` returns a line of
+text: the time, the relay's position and heading, and its energy state). An environment can be
+pickled or deep-copied (to send it to another process, say): the copy has the configuration and
+the random generator of the original, not its episode, so ``reset()`` it first; after
+``reset(seed=s)`` it gives exactly the original's observations.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -48,6 +55,7 @@ from relaysim.loading import (
     set_values,
 )
 from relaysim.scenario import Scenario
+from relaysim.strategy import ENERGY_FIELDS
 
 ENV_ID = "relaysim/Relay-v0"
 REWARDS = ("psi", "flow", "fair")
@@ -77,7 +85,8 @@ def _scenario(scenario: str | Path | Scenario, overrides: Mapping[str, Any]) -> 
 class RelayEnv(gymnasium.Env):
     """The relay as a Gymnasium environment (module docstring)."""
 
-    metadata = {"render_modes": []}
+    #: "ansi" frames are text and have no timing; render_fps is there for Gymnasium's checker.
+    metadata = {"render_modes": ["ansi"], "render_fps": 1}
 
     def __init__(
         self,
@@ -87,7 +96,13 @@ class RelayEnv(gymnasium.Env):
         overrides: dict[str, Any] | None = None,
         energy_penalty: float = 0.0,
         climb_scale_mps: float = 2.0,
+        render_mode: str | None = None,
     ) -> None:
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(
+                f"render_mode must be None or 'ansi' (text; the environment draws no pictures), "
+                f"got {render_mode!r:.60}"
+            )
         if reward not in REWARDS:
             raise ValueError(f"reward must be one of {', '.join(REWARDS)}, got {reward!r}")
         every = whole_number(decision_every_periods, "decision_every_periods")
@@ -102,7 +117,9 @@ class RelayEnv(gymnasium.Env):
         except ScenarioError as exc:
             raise ValueError(str(exc)) from None
         self.scenario = base
+        self.render_mode = render_mode
         self.every = every
+        self.climb_scale_mps = climb_scale
         self.reward_kind = reward
         self._total = {"psi": 0, "flow": 2, "fair": 3}[reward]  # its slot in engine.state.totals
         self.energy_penalty = penalty
@@ -166,6 +183,48 @@ class RelayEnv(gymnasium.Env):
         truncated = not terminated and self._k >= self._periods
         self._done = terminated or truncated
         return self._observation(), float(reward), terminated, truncated, self._info()
+
+    def render(self) -> str | None:
+        """With ``render_mode="ansi"``, the state after the latest step as a line of text."""
+        if self.render_mode is None:
+            return None
+        if self._sim is None:
+            return "relaysim/Relay-v0: not reset yet"
+        w = self.world
+        relay = w.relay
+        t_s = self._k * w.dt_us / 1e6
+        heading = math.degrees(math.atan2(relay[HY], relay[HX])) % 360.0  # as relay.start_heading_deg
+        line = (
+            f"t {t_s:.2f} s (period {self._k}): relay at ({relay[X] / 1000:.3f}, {relay[Y] / 1000:.3f}) km, "
+            f"heading {heading:.1f} deg"
+        )
+        if self.interface.energy_on:
+            e = dict(zip(ENERGY_FIELDS, w.eobs.tolist(), strict=True))
+            line += (
+                f", altitude {e['altitude_m']:.1f} m, speed {e['speed_mps']:.2f} m/s, state of charge "
+                f"{e['soc']:.4f}, solar {e['solar_w']:.1f} W, electrical {e['electrical_w']:.1f} W"
+            )
+        return line
+
+    # Copies ----------------------------------------------------------------------------------
+
+    def __getstate__(self) -> dict[str, Any]:
+        # NOTE: the compiled parts (the bound decision kernel, the engine's state) and the SimPy
+        # processes cannot be pickled: keep what builds them and the generator, not the episode.
+        args = {
+            "scenario": self.scenario,
+            "decision_every_periods": self.every,
+            "reward": self.reward_kind,
+            "energy_penalty": self.energy_penalty,
+            "climb_scale_mps": self.climb_scale_mps,
+            "render_mode": self.render_mode,
+        }
+        kept = {k: v for k, v in self.__dict__.items() if k in ("spec", "_np_random", "_np_random_seed")}
+        return {"args": args, "kept": kept}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        RelayEnv.__init__(self, **state["args"])
+        self.__dict__.update(state["kept"])
 
     # The engine ------------------------------------------------------------------------------
 

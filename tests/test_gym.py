@@ -288,3 +288,76 @@ def test_a_strategy_failing_in_a_worker_process_is_one_line(tmp_path):
     assert r.exit_code == 1
     lines = r.output.strip().splitlines()
     assert len(lines) == 1 and "needs the energy model" in lines[0], r.output
+
+
+# Copies and render modes (issue 16) ----------------------------------------------------------
+
+
+def steps(env, seed, actions):
+    """The observation after reset(seed) and the (observation, reward) of each action."""
+    obs, _ = env.reset(seed=seed)
+    out = [(obs, None)]
+    for a in actions:
+        obs, reward, *_ = env.step(a)
+        out.append((obs, reward))
+    return out
+
+
+@pytest.mark.parametrize("overrides", [SHORT, ENERGY])
+def test_a_pickled_or_copied_environment_gives_the_originals_observations(overrides):
+    # Before, reset() of an unpickled environment failed in numba (the bound decision kernel).
+    import copy
+    import pickle
+
+    env = make(overrides=overrides)
+    n = env.action_space.shape[0]
+    actions = [np.full(n, x, dtype=np.float32) for x in (0.5, -1.0, 0.25)]
+    original = steps(env, 9, actions)
+    for twin in (pickle.loads(pickle.dumps(env)), copy.deepcopy(env)):
+        again = steps(twin, 9, actions)
+        for (a, ra), (b, rb) in zip(original, again, strict=True):
+            assert np.array_equal(a, b) and ra == rb
+
+
+def test_a_copy_keeps_the_generator_not_the_episode():
+    import pickle
+
+    env = make()
+    env.reset(seed=4)
+    env.step(np.zeros(1, dtype=np.float32))
+    twin = pickle.loads(pickle.dumps(env))
+    with pytest.raises(RuntimeError, match=r"call reset\(\) before step\(\)"):
+        twin.step(np.zeros(1, dtype=np.float32))
+    # reset() without a seed draws the next episode's seed from the same generator in both.
+    assert np.array_equal(env.reset()[0], twin.reset()[0])
+    assert env.unwrapped._seed == twin.unwrapped._seed
+
+
+def test_render_mode_none_and_ansi():
+    env = make(render_mode=None)  # what the ecosystem passes; before: a TypeError
+    env.reset(seed=1)
+    assert env.render() is None
+    # paper-s2's geometry (default.yaml): the relay starts at (150, 0) km heading 90 deg (north).
+    text = make(render_mode="ansi")
+    text.reset(seed=1)
+    assert text.render() == "t 0.00 s (period 0): relay at (150.000, 0.000) km, heading 90.0 deg"
+    text.step(np.zeros(1, dtype=np.float32))  # straight on for 100 periods: 1 s at 25 m/s
+    assert text.render() == "t 1.00 s (period 100): relay at (150.000, 0.025) km, heading 90.0 deg"
+    solar = make(render_mode="ansi", overrides=ENERGY)
+    solar.reset(seed=1)
+    assert solar.render().endswith(
+        "heading 90.0 deg, altitude 20000.0 m, speed 25.00 m/s, state of charge 1.0000, solar 0.0 W, "
+        "electrical 0.0 W"  # nothing flown yet
+    )
+
+
+def test_it_passes_the_checker_with_its_renderer():
+    from gymnasium.utils.env_checker import check_env
+
+    check_env(make(render_mode="ansi").unwrapped)
+
+
+def test_an_undeclared_render_mode_is_one_line():
+    with pytest.raises(ValueError, match="render_mode must be None or 'ansi'") as info:
+        relaysim.gym.RelayEnv(scenario="default", overrides=SHORT, render_mode="human")
+    assert "\n" not in str(info.value)
