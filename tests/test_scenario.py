@@ -206,7 +206,9 @@ def test_paper_s2_longest_cycle_is_2545_18_s():
 
 def test_config_hash_changes_with_content(tiny_dict):
     a = scenario_from_dict(tiny_dict).config_hash
-    tiny_dict["seed"] = 4
+    tiny_dict["seed"] = 4  # the seed is not the configuration (relaysim.identity)
+    assert scenario_from_dict(tiny_dict).config_hash == a
+    tiny_dict["relay"]["speed_mps"] = 30.0
     assert scenario_from_dict(tiny_dict).config_hash != a
 
 
