@@ -101,3 +101,37 @@ def test_soc_full_is_checked_and_defaults_to_the_battery():
     for bad in (0.0, 1.5, float("nan")):
         with pytest.raises(ValueError, match="soc_full"):
             CapfSolar(soc_full=bad)
+
+
+def test_the_solar_sensitivity_sweep_varies_one_assumption_at_a_time_from_the_24h_scenarios():
+    # docs/reproduction.md's sensitivity table: its baseline rows must be the bundled 24-hour
+    # scenarios (apart from the name, description and how often the trace is kept), and every
+    # other row must differ from them in exactly the one assumption it names.
+    import json
+
+    from relaysim.experiment import plan_sweep
+
+    from .conftest import ROOT
+
+    runs = plan_sweep(ROOT / "scenarios/reproduce/solar-sensitivity.yaml")
+    assert len(runs) == 2 * 5 * 2 * 5  # seasons x variants x strategies x seeds
+    assert {r.seed for r in runs} == {1, 2, 3, 4, 5} and {r.strategy for r in runs} == {"capf", "capf-solar"}
+    changed = {
+        "energy.battery.capacity_wh": 12000,
+        "energy.battery.initial_soc": 0.75,
+        "energy.airframe.min_altitude_m": 18000,
+        "duration.control_periods": 72 * 3600 * 100,  # 72 h of 10 ms periods
+    }
+    seen = set()
+    for season, date in (("summer", "2026-06-21"), ("winter", "2026-12-21")):
+        bundled = json.loads(load_scenario(find_scenario(f"solar-24h-{season}")).to_json())
+        for r in runs:
+            if not r.point["start_utc"].startswith(date):
+                continue
+            planned = json.loads(r.scenario_json)
+            differ = {k for k in planned if planned[k] != bundled[k]} - {"name", "description", "record"}
+            off = {k: v for k, v in changed.items() if r.point[k] == v}
+            assert len(off) <= 1, r.point  # one assumption at a time
+            assert differ == {k.split(".")[0] for k in off}, (r.point, differ)
+            seen.add((season, *off))
+    assert seen == {(s, *k) for s in ("summer", "winter") for k in [(), *((k,) for k in changed)]}
