@@ -384,6 +384,7 @@ def load_sweep(path: str | Path) -> tuple[dict, Path]:
     lengths = {len(v) for v in checked["zip"].values()}
     if len(lengths) > 1:
         raise ScenarioError(f"{path}: every list under 'zip' needs the same length, got {sorted(lengths)}")
+    _repeated_zip_row(checked["zip"], path)
     return checked, path.parent
 
 
@@ -476,7 +477,53 @@ def _sweep_axis(doc: dict, axis: str, path: Path) -> dict[str, list]:
                     f"{path}: {axis}: {key}: '{item}' is not a number, string, boolean, null, list or "
                     "mapping (quote it to pass it as a string)"
                 ) from None
+        if axis == "grid":  # a zip column may repeat a value; its rows are checked whole
+            seen: set = set()
+            for item in values:
+                if _same(item) in seen:
+                    raise ScenarioError(
+                        f"{path}: grid: {key}: {_shown(item)} is listed twice; each value is one point "
+                        "(the same runs twice would overwrite each other)"
+                    )
+                seen.add(_same(item))
     return value
+
+
+def _same(value: Any) -> tuple:
+    """What makes two swept values the same point, as a hashable key: equal numbers (20 and
+    20.0, in lists and mappings too; a boolean is not a number here), NaN and NaN, equal text."""
+    if isinstance(value, bool):
+        return ("bool", value)
+    if isinstance(value, int | float):
+        return ("nan",) if value != value else ("number", value)
+    if isinstance(value, list):
+        return ("list", tuple(_same(v) for v in value))
+    if isinstance(value, dict):
+        return ("map", tuple(sorted(((str(k), _same(v)) for k, v in value.items()), key=lambda kv: kv[0])))
+    return ("text", value) if isinstance(value, str) else ("other", repr(value))
+
+
+def _shown(value: Any) -> str:
+    """A swept value as a message shows it (JSON, shortened)."""
+    import json
+
+    text = json.dumps(value, allow_nan=True)
+    return text if len(text) <= 60 else f"{text[:57]}..."
+
+
+def _repeated_zip_row(zipped: dict[str, list], path: Path) -> None:
+    """One line if two rows of ``zip`` are the same values throughout (one point twice)."""
+    from relaysim.errors import ScenarioError
+
+    first: dict[tuple, int] = {}
+    for number, row in enumerate(zip(*zipped.values(), strict=True), start=1):
+        same = tuple(_same(v) for v in row)
+        if same in first:
+            values = ", ".join(f"{k}={_shown(v)}" for k, v in zip(zipped, row, strict=True))
+            raise ScenarioError(
+                f"{path}: zip: row {number} ({values}) repeats row {first[same]}; each row is one point"
+            )
+        first[same] = number
 
 
 def _override(raw: dict, item: str, source: str) -> None:
@@ -532,6 +579,7 @@ def plan_sweep(path: str | Path, options: dict[str, dict] | None = None) -> list
     zip_rows = [dict(zip(zipped, row, strict=True)) for row in zip(*zipped.values(), strict=True)] or [{}]
     grid_rows = [dict(zip(grid, combo, strict=True)) for combo in itertools.product(*grid.values())] or [{}]
     runs = []
+    points_seen: dict[str, dict] = {}
     for g in grid_rows:
         for z in zip_rows:
             point = {**g, **z}
@@ -546,6 +594,12 @@ def plan_sweep(path: str | Path, options: dict[str, dict] | None = None) -> list
             point_id = hashlib.sha256(json.dumps(content, sort_keys=True, default=str).encode()).hexdigest()[
                 :8
             ]
+            if point_id in points_seen:  # e.g. two keys that set the same value
+                raise ScenarioError(
+                    f"{path}: the points {points_seen[point_id]} and {point} give the same scenario "
+                    "(the same runs twice); drop one"
+                )
+            points_seen[point_id] = point
             base_name = doc["name"] if doc["name"] is not None else raw.get("name", "sweep")
             raw["name"] = f"{base_name}.{point_id}" if point else base_name
             check_strategy_names(raw, f"{path} at {point}")

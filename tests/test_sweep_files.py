@@ -102,6 +102,44 @@ def test_zip_lists_need_the_same_length(folder):
     fails(folder, sweep_doc(zip={"relay.speed_mps": [20, 30], "seed": [1]}), "same length")
 
 
+@pytest.mark.parametrize(
+    ("values", "shown"),
+    [
+        ([20, 30, 20], "20"),  # the same run twice would fail one copy (both write one partition)
+        ([20, 20.0], "20.0"),  # equal numbers are one point
+        ([[150000, 0], [100000, 0], [150000.0, 0.0]], "[150000.0, 0.0]"),  # in a list too
+    ],
+)
+def test_a_grid_value_listed_twice(folder, values, shown):
+    key = "relay.start_xy_m" if isinstance(values[0], list) else "relay.speed_mps"
+    fails(folder, sweep_doc(grid={key: values}), f"grid: {key}: {shown} is listed twice")
+
+
+def test_a_zip_row_repeated_whole(folder):
+    zipped = {"csi.latency_s": [0, 0.02, 0], "csi.error_db": [1, 1, 1.0]}
+    fails(folder, sweep_doc(zip=zipped), "zip: row 3 (csi.error_db=1.0, csi.latency_s=0) repeats row 1")
+
+
+def test_values_that_only_look_alike_are_different_points(folder):
+    doc = sweep_doc(grid={"relay.max_turn_rate_deg_s": [1, 1.5, None, "from_bank"]})
+    (folder / "sweep.yaml").write_text(yaml.safe_dump(doc))
+    assert len(plan_sweep(folder / "sweep.yaml")) == 4
+
+
+def test_a_zip_column_may_repeat_a_value(folder):
+    doc = sweep_doc(zip={"csi.latency_s": [0, 0], "csi.error_db": [0, 1]}, replications=2)
+    (folder / "sweep.yaml").write_text(yaml.safe_dump(doc))
+    runs = plan_sweep(folder / "sweep.yaml")
+    assert len(runs) == 2 * 2 and len({r.run_id for r in runs}) == 4
+
+
+def test_two_points_that_give_the_same_scenario(folder):
+    # The zipped `relay` mapping replaces the whole section, the grid's speed with it: both grid
+    # points become one scenario, so their runs would be the same runs twice.
+    doc = sweep_doc(grid={"relay.speed_mps": [20, 30]}, zip={"relay": [{"start_xy_m": [150000.0, 0.0]}]})
+    fails(folder, doc, "the points", "give the same scenario")
+
+
 def test_an_axis_value_that_is_not_plain_data(folder):
     text = yaml.safe_dump(sweep_doc()) + "grid: {name: [!!binary aGk=]}\n"  # YAML reads bytes
     fails(folder, text, "grid: name:", "hi")
