@@ -393,7 +393,7 @@ def compare(
     seed0 = s.seed if first_seed is None else first_seed
     seeds = list(range(seed0, seed0 + replications))
     total = len(seeds) * len(strategies)
-    jobs = jobs or os.cpu_count() or 1
+    jobs = min(jobs or os.cpu_count() or 1, total)  # never more workers than runs
     with Progress(
         TextColumn("[bold]runs"),
         BarColumn(),
@@ -486,7 +486,8 @@ def sweep(
 
     The run matrix and every run's id (a hash of the resolved scenario, strategy, parameters and
     seed) are fixed before anything runs. Runs already complete in DIR are skipped; partial or
-    failed ones are run again. The sweep file format is in docs/results.md.
+    failed ones are run again; one another relaysim process is writing is waited for (and not
+    run again if that completed it). The sweep file format is in docs/results.md.
     """
     import os
 
@@ -494,6 +495,7 @@ def sweep(
     from relaysim import registry
     from relaysim.experiment import (
         check_runs,
+        held_elsewhere,
         load_sweep,
         plan_sweep,
         run_status,
@@ -509,27 +511,40 @@ def sweep(
     runs = plan_sweep(sweep_file, options)
     check_runs(runs, options)  # before anything runs, and in a dry run
     status = [run_status(out_dir, r) for r in runs]
+    # Being written by another relaysim process (the same sweep started twice, or the workers
+    # of a killed one not ended yet): waited for, then counted as done elsewhere or run here.
+    busy = [s != "complete" and held_elsewhere(out_dir, r) for r, s in zip(runs, status, strict=True)]
     stale = f", {status.count('stale')} stale: run again" if "stale" in status else ""
+    held = f", {sum(busy)} being written by another relaysim process" if any(busy) else ""
     out.print(
-        f"sweep {escaped(sweep_file)}: {len(runs)} runs ({status.count('complete')} already complete{stale})",
+        f"sweep {escaped(sweep_file)}: {len(runs)} runs "
+        f"({status.count('complete')} already complete{stale}{held})",
         markup=False,
         highlight=False,
+        soft_wrap=True,  # one line, however long the file name
     )
     if dry_run:
-        out.print(sweep_table(runs).assign(status=status).to_string(index=False))
+        shown = ["running elsewhere" if b else s for s, b in zip(status, busy, strict=True)]
+        out.print(sweep_table(runs).assign(status=shown).to_string(index=False))
         return
     write_sweep_table(runs, out_dir, Path(sweep_file).stem)
-    jobs = jobs or os.cpu_count() or 1
     todo = len(runs) - status.count("complete")
+    jobs = max(1, min(jobs or os.cpu_count() or 1, todo))  # never more workers than runs to do
     from relaysim.progress import Campaign
 
     with Campaign(todo, jobs, "quiet" if quiet else progress_mode, err) as campaign:
         report = run_sweep(
             runs, out_dir, jobs, fail_fast, campaign.update, scheduler, connect_timeout, options
         )
+    elsewhere = report["elsewhere"]
     out.print(
         f"done {len(report['done'])}, skipped {len(report['skipped'])} (complete), "
         f"failed {len(report['failed'])}"
+        + (
+            f", done elsewhere {len(elsewhere)} (by another relaysim process, waited for)"
+            if elsewhere
+            else ""
+        )
     )
     reasons = _counted(reason for _, reason in report["stale"])
     if reasons:

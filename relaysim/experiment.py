@@ -22,6 +22,7 @@ import numpy as np
 import pandas as pd
 from scipy import stats
 
+from relaysim.errors import RelaysimError
 from relaysim.results import one_configuration, read_table
 from relaysim.scenario import Scenario
 
@@ -67,13 +68,13 @@ def map_unordered(
     """Yield ``fn(item)`` for every item as runs finish: in this process (``jobs`` 1), on a
     local process pool, or on a Dask distributed cluster (``scheduler`` an address, or "local"
     for a ``LocalCluster`` of ``jobs`` workers; ``connect_timeout_s`` to reach it). Results do
-    not depend on which."""
+    not depend on which. Never more workers start than there are items; local workers die with
+    this process, and SIGTERM stops them (:func:`_pool_map`)."""
+    jobs = max(1, min(jobs, len(items)))
     if scheduler is not None:
         try:
             from distributed import Client, LocalCluster, as_completed
         except ImportError:
-            from relaysim.errors import RelaysimError
-
             raise RelaysimError("a Dask scheduler needs the dask extra: pip install -e '.[dask]'") from None
         local = scheduler == "local"
         cluster = LocalCluster(n_workers=jobs, threads_per_worker=1, processes=True) if local else None
@@ -89,16 +90,114 @@ def map_unordered(
         for item in items:
             yield fn(item)
         return
-    from concurrent.futures import as_completed as done
+    yield from _pool_map(fn, items, jobs)
 
-    with ProcessPoolExecutor(max_workers=jobs) as pool:
-        futures = [pool.submit(fn, item) for item in items]
+
+class Terminated(RelaysimError):
+    """SIGTERM stopped a pool of local runs (the runs in progress were stopped, written aside)."""
+
+
+#: prctl(2) option: the signal a process gets when the thread that started it ends (Linux).
+_PR_SET_PDEATHSIG = 1
+
+
+def _worker_start(parent: int, method: str) -> None:
+    """Initializer of every local worker: SIGTERM back to its default (a forked worker inherits
+    the pool owner's handler), and die with the process that started it: on Linux the kernel
+    sends SIGKILL when it ends (PR_SET_PDEATHSIG), elsewhere a thread watches the parent id. A
+    worker left behind would wait on its pipe for good, and a run it still writes would hold
+    its partition's lock against a resumed sweep."""
+    import ctypes
+    import os
+    import signal
+    import sys
+    import threading
+    import time
+
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    started_by = os.getppid()  # a fork server's children (method "forkserver") are its own
+    armed = False
+    if sys.platform.startswith("linux"):
         try:
-            for future in done(futures):
-                yield future.result()
-        finally:
+            armed = ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0) == 0
+        except (OSError, AttributeError):
+            armed = False
+    if method != "forkserver" and started_by != parent:  # the parent ended before prctl
+        os._exit(1)
+    if armed:
+        return
+
+    def watch() -> None:
+        while os.getppid() == started_by:
+            time.sleep(0.5)
+        os.kill(os.getpid(), signal.SIGKILL)
+
+    threading.Thread(target=watch, name="relaysim-parent-watch", daemon=True).start()
+
+
+def _pool_map(fn, items: list, jobs: int):
+    """:func:`map_unordered` on a pool of ``jobs`` local processes that die with this one
+    (:func:`_worker_start`). A SIGTERM to this process while it waits (in the main thread, with
+    no SIGTERM handler of the caller's own) stops the workers, their runs in progress with
+    them, and raises :class:`Terminated`; otherwise, leaving early (``--fail-fast``, Ctrl-C)
+    cancels what has not started and waits for the runs in progress."""
+    import multiprocessing
+    import os
+    import signal
+    import threading
+    from concurrent.futures import as_completed
+
+    context = multiprocessing.get_context()
+    pool = ProcessPoolExecutor(
+        max_workers=jobs,
+        mp_context=context,
+        initializer=_worker_start,
+        initargs=(os.getpid(), context.get_start_method()),
+    )
+    fired = []
+
+    def on_sigterm(signum, frame):
+        if not fired:  # once: a second SIGTERM does not break off the stopping
+            fired.append(signum)
+            raise Terminated(
+                "terminated (SIGTERM): stopped the runs in progress; the finished ones are kept "
+                "(run the same command again to do the rest)"
+            )
+
+    previous = None
+    futures = []
+    try:
+        futures = [pool.submit(fn, item) for item in items]  # the workers start here
+        main = threading.current_thread() is threading.main_thread()
+        if main and signal.getsignal(signal.SIGTERM) == signal.SIG_DFL:
+            previous = signal.signal(signal.SIGTERM, on_sigterm)
+        for future in as_completed(futures):
+            yield future.result()
+    finally:
+        try:
             for f in futures:
                 f.cancel()
+            if not fired:
+                pool.shutdown(wait=True)  # the runs in progress finish (a SIGTERM here stops them)
+        finally:
+            if fired:
+                _stop(pool)
+            if previous is not None:
+                signal.signal(signal.SIGTERM, previous)
+
+
+def _stop(pool: ProcessPoolExecutor) -> None:
+    """Stop a pool's workers now: SIGTERM, then SIGKILL any still alive after 5 s. A run in
+    progress was being written aside, so its partition is left as it was."""
+    processes = list((getattr(pool, "_processes", None) or {}).values())  # before shutdown clears it
+    pool.shutdown(wait=False, cancel_futures=True)
+    for process in processes:
+        process.terminate()
+    for process in processes:
+        process.join(5)
+        if process.is_alive():
+            process.kill()
+            process.join(5)
 
 
 def _run_one(args) -> None:
@@ -730,26 +829,60 @@ def _status(out_dir: str | Path, run: PlannedRun) -> tuple[str, str]:
     return "stale", why(doc, run.hashes)
 
 
-def _sweep_one(args) -> tuple[str, str | None]:
+def held_elsewhere(out_dir: str | Path, run: PlannedRun) -> bool:
+    """Whether ``run``'s partition is being written now by another writer (another relaysim
+    process): its partition lock is held (:func:`relaysim.recorder.partition_busy`)."""
+    import json
+
+    from relaysim.recorder import partition, partition_busy
+
+    return partition_busy(
+        Path(out_dir), partition(json.loads(run.scenario_json)["name"], run.strategy, run.seed)
+    )
+
+
+#: How often a run whose partition another process is writing looks again (seconds).
+_BUSY_POLL_S = 0.2
+
+
+def _sweep_one(args) -> tuple[str, str, str | None]:
+    """Run one planned run: ``(run_id, "done" | "failed" | "elsewhere", error)``. A run whose
+    partition another process is writing (another sweep of the same file, or a worker of a
+    killed one that has not ended yet) is waited for, not failed: ``elsewhere`` if that left
+    this very run complete, else it is run here."""
+    import json
+    import time
+
     from relaysim.engine import simulate
     from relaysim.errors import RelaysimError
+    from relaysim.recorder import PartitionBusy, partition, partition_busy
 
     scenario_json, strategy, seed, out_dir, options, run_id = args
-    try:
-        result = simulate(
-            Scenario.model_validate_json(scenario_json),
-            strategy=strategy,
-            seed=seed,
-            out_dir=out_dir,
-            options=options,
-        )
+    out = Path(out_dir)
+    part = partition(json.loads(scenario_json)["name"], strategy, seed)
+    while True:
+        while partition_busy(out, part):
+            time.sleep(_BUSY_POLL_S)
+        if _status(out, PlannedRun(run_id, {}, strategy, seed, scenario_json))[0] == "complete":
+            return run_id, "elsewhere", None  # written by another process since the sweep began
+        try:
+            result = simulate(
+                Scenario.model_validate_json(scenario_json),
+                strategy=strategy,
+                seed=seed,
+                out_dir=out_dir,
+                options=options,
+            )
+        except PartitionBusy:
+            continue  # taken by another process since it was free: wait for that one
+        except RelaysimError as exc:
+            return run_id, "failed", str(exc)
+        except Exception as exc:  # noqa: BLE001 - a sweep records any failure of a run and goes on
+            return run_id, "failed", f"internal error: {type(exc).__name__}: {exc}"
         if result.summary["run_id"] != run_id:  # the plan and the run must agree on identity
-            return run_id, f"internal error: the run's id {result.summary['run_id']} is not the planned one"
-    except RelaysimError as exc:
-        return run_id, str(exc)
-    except Exception as exc:  # noqa: BLE001 - a sweep records any failure of a run and goes on
-        return run_id, f"internal error: {type(exc).__name__}: {exc}"
-    return run_id, None
+            planned = f"internal error: the run's id {result.summary['run_id']} is not the planned one"
+            return run_id, "failed", planned
+        return run_id, "done", None
 
 
 def run_sweep(
@@ -763,7 +896,9 @@ def run_sweep(
     options: dict[str, dict] | None = None,
 ) -> dict[str, list]:
     """Run what is not complete yet; returns ids ``{"done": [...], "skipped": [...],
-    "failed": [(id, error), ...]}``. ``progress(report, periods)`` is called after each run;
+    "stale": [(id, reason), ...], "elsewhere": [...], "failed": [(id, error), ...]}``
+    (``elsewhere``: runs another relaysim process was writing, waited for and found complete;
+    see :func:`_sweep_one`). ``progress(report, periods)`` is called after each run;
     ``options``: command-line-only strategy parameters by strategy name (``--policy``)."""
     status = {r.run_id: _status(out_dir, r) for r in runs}
     todo = [r for r in runs if status[r.run_id][0] != "complete"]
@@ -771,6 +906,7 @@ def run_sweep(
         "done": [],
         "skipped": [r.run_id for r in runs if status[r.run_id][0] == "complete"],
         "stale": [(r.run_id, status[r.run_id][1]) for r in todo if status[r.run_id][0] == "stale"],
+        "elsewhere": [],
         "failed": [],
     }
     periods = {r.run_id: Scenario.model_validate_json(r.scenario_json).duration.control_periods for r in todo}
@@ -778,11 +914,11 @@ def run_sweep(
     work = [(r.scenario_json, r.strategy, r.seed, str(out_dir), opts.get(r.strategy), r.run_id) for r in todo]
     results = map_unordered(_sweep_one, work, jobs, scheduler, connect_timeout_s)
     try:
-        for run_id, error in results:
-            (report["failed"] if error else report["done"]).append((run_id, error) if error else run_id)
+        for run_id, outcome, error in results:
+            report[outcome].append((run_id, error) if outcome == "failed" else run_id)
             if progress is not None:
-                progress(report, periods[run_id])
-            if error and fail_fast:
+                progress(report, 0 if outcome == "elsewhere" else periods[run_id])
+            if outcome == "failed" and fail_fast:
                 break
     finally:
         results.close()

@@ -11,8 +11,8 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 
 
 class Campaign:
-    """Progress of many runs: a rich bar (done / running / failed, periods per second, ETA), a
-    JSON line per finished run (``--progress jsonl``), or nothing (``--quiet``)."""
+    """Progress of many runs: a rich bar (done / running / failed / done elsewhere, periods per
+    second, ETA), a JSON line per finished run (``--progress jsonl``), or nothing (``--quiet``)."""
 
     def __init__(self, total: int, jobs: int, mode: str, console: Console) -> None:
         self.total, self.jobs, self.mode, self.console = total, jobs, mode, console
@@ -39,17 +39,21 @@ class Campaign:
             self.bar.__exit__(*exc)
 
     def update(self, report, periods: int) -> None:
+        """After each finished run: ``report`` as :func:`relaysim.experiment.run_sweep` keeps
+        it, ``periods`` the run's control periods (0 for a run done by another process)."""
         self.periods += periods
         done, failed = len(report["done"]), len(report["failed"])
+        elsewhere = len(report.get("elsewhere", ()))
         elapsed = time.perf_counter() - self.started
         rate = self.periods / elapsed if elapsed > 0 else 0.0
-        running = min(self.jobs, self.total - done - failed)
+        running = min(self.jobs, self.total - done - failed - elsewhere)
         if self.mode == "jsonl":
             click.echo(
                 json.dumps(
                     {
                         "done": done,
                         "failed": failed,
+                        "elsewhere": elsewhere,
                         "running": running,
                         "total": self.total,
                         "periods_per_s": round(rate),
@@ -59,8 +63,9 @@ class Campaign:
                 err=True,
             )
         elif self.bar is not None:
+            by_other = f", {elsewhere} done elsewhere" if elsewhere else ""
             self.bar.update(
                 self.task,
-                completed=done + failed,
-                state=f"{running} running, {failed} failed, {rate / 1e6:.2f} M periods/s",
+                completed=done + failed + elsewhere,
+                state=f"{running} running, {failed} failed{by_other}, {rate / 1e6:.2f} M periods/s",
             )

@@ -62,6 +62,33 @@ def partition(scenario: str, strategy: str, seed: int) -> str:
     return f"scenario={scenario}/strategy={partition_value(strategy)}/seed={seed}"
 
 
+class PartitionBusy(ResultsError):
+    """Another writer (a live process) holds the partition's lock: a run of it is being written."""
+
+
+def lock_path(out: Path, part: str) -> Path:
+    """The lock file of partition ``part`` of results folder ``out``."""
+    return out / HIDDEN / "locks" / f"{hashlib.sha256(part.encode()).hexdigest()[:16]}.lock"
+
+
+def partition_busy(out: Path, part: str) -> bool:
+    """Whether a run of partition ``part`` is being written now: its lock is held (by another
+    process, or another writer in this one). A process that ended holds no lock, however it
+    ended. Told by taking the lock for an instant, so it creates nothing."""
+    path = lock_path(out, part)
+    try:
+        if not path.is_file():
+            return False
+        probe = FileLock(path)
+        probe.acquire(timeout=0)
+    except Timeout:
+        return True
+    except OSError:  # an unreadable folder: the run itself will say so
+        return False
+    probe.release()
+    return False
+
+
 def write_atomic(path: Path, write) -> None:
     """Write ``path`` through ``write(fileobj)`` to a hidden temp name, fsync, then rename.
     On any failure (a full disk) the temporary file is removed and the error re-raised."""
@@ -178,14 +205,14 @@ class Recorder:
             probe = self.out / f".relaysim-write-test-{os.getpid()}"
             probe.write_bytes(b"")
             probe.unlink()
-            key = hashlib.sha256(self.part.encode()).hexdigest()[:16]
-            locks = self.out / HIDDEN / "locks"
+            path = lock_path(self.out, self.part)
+            key, locks = path.stem, path.parent
             locks.mkdir(parents=True, exist_ok=True)
-            self._lock = FileLock(locks / f"{key}.lock")
+            self._lock = FileLock(path)
             try:
                 self._lock.acquire(timeout=0)
             except Timeout:
-                raise ResultsError(
+                raise PartitionBusy(
                     f"{self.out / 'runs' / self.part} is being written by another relaysim run; "
                     "wait for it to finish, or write to another --out"
                 ) from None
