@@ -4,6 +4,7 @@ import json
 import os
 import signal
 import subprocess
+import sys
 import time
 
 import pandas as pd
@@ -96,15 +97,24 @@ def test_same_bytes_with_one_or_two_jobs(sweep_file, tmp_path):
 
 @pytest.fixture
 def boom(tmp_path, monkeypatch):
-    """The BOOM plugins, installed (sweep files name strategies by registered name only)."""
-    from relaysim import registry
+    """The BOOM plugins, installed (sweep files name strategies by registered name only).
+    Each test installs them in a folder of its own, which is other code to relaysim.identity
+    (its hash names the file): forget the module and the hash this process kept of the last
+    test's copy, or the runs a subprocess writes would look stale here."""
+    from relaysim import identity, registry
 
+    def forget() -> None:
+        sys.modules.pop("boom_plugin", None)
+        identity._package_hash.cache_clear()
+
+    forget()
     register_plugins(
         tmp_path, "boom_plugin", BOOM, {"boom": "Boom", "slow": "Slow", "exits": "Exits"}, monkeypatch
     )
     yield
     monkeypatch.undo()
     registry.refresh()
+    forget()
 
 
 def test_failures_are_recorded_and_the_sweep_goes_on(tmp_path, boom):
