@@ -846,7 +846,8 @@ def query(results, table, where, group_by, metrics, fmt):
     """Query a results folder (filters are pushed down to the Parquet partitions)."""
     from relaysim.results import query as run_query
 
-    split = lambda text: [c.strip() for c in text.split(",") if c.strip()] if text else None  # noqa: E731
+    # Empty names are kept, for query() to refuse in one line (--group-by '' or 'seed,,x').
+    split = lambda text: [c.strip() for c in text.split(",")] if text is not None else None  # noqa: E731
     df = run_query(results, table, where, split(group_by), split(metrics))
     if fmt == "csv":
         click.echo(df.to_csv(index=False), nl=False)
@@ -856,11 +857,25 @@ def query(results, table, where, group_by, metrics, fmt):
         t = Table(title=f"{results}/{table}: {len(df):,} rows")
         for col in df.columns:
             t.add_column(str(col), overflow="fold")
-        for row in df.head(200).itertuples(index=False):
-            t.add_row(*(f"{v:.6g}" if isinstance(v, float) else str(v) for v in row))
-        out.print(t)
+        cells = [
+            [f"{v:.6g}" if isinstance(v, float) else str(v) for v in row]
+            for row in df.head(200).itertuples(index=False)
+        ]
+        for row in cells:
+            t.add_row(*row)
+        console = out
+        if not out.is_terminal:
+            # Into a file or a pipe: as wide as the table, so that every row is one line (the
+            # 80 columns of a terminal-less console would fold each cell a letter per line).
+            from rich.cells import cell_len
+
+            widths = [
+                max([cell_len(str(c)), *(cell_len(r[i]) for r in cells)]) for i, c in enumerate(df.columns)
+            ]
+            console = Console(width=max(80, sum(widths) + 3 * len(widths) + 1), file=out.file)
+        console.print(t)
         if len(df) > 200:
-            out.print(f"(first 200 of {len(df):,} rows; use --format csv for all)")
+            console.print(f"(first 200 of {len(df):,} rows; use --format csv for all)", soft_wrap=True)
 
 
 @cli.command()

@@ -13,6 +13,7 @@ from __future__ import annotations
 import difflib
 import math
 import re
+from collections.abc import Iterable, Iterator
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -20,10 +21,11 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
+import pyarrow.dataset as ds
 from scipy import stats
 
 from relaysim.errors import RelaysimError
-from relaysim.results import one_configuration, read_table
+from relaysim.results import TableRuns, one_configuration, read_table
 from relaysim.scenario import Scenario
 
 
@@ -259,15 +261,103 @@ METRICS = {
 }
 
 
+def paired_ticks(
+    side: Iterable[pd.DataFrame], base: Iterable[pd.DataFrame], column: str
+) -> Iterator[pd.DataFrame]:
+    """The rows of one seed's ``side`` at the ticks both it and ``base`` recorded ``column`` at
+    (not NaN), in ``side``'s order: ``side``'s columns and ``base``'s value as ``column_base``.
+
+    ``side`` and ``base`` are batches of rows in ``tick`` order (a run read a batch at a time,
+    or one DataFrame in a list); the pairs come a few batches at a time, as a merge of the two
+    on ``tick`` would give them (every pair of rows of a tick, in ``side``'s order), without
+    either run being in memory whole."""
+    streams = (iter(side), iter(base))
+    pending: list[pd.DataFrame | None] = [None, None]
+    done = [False, False]
+
+    def pull(i: int) -> None:
+        for batch in streams[i]:
+            batch = (batch if i == 0 else batch[["tick", column]]).dropna(subset=[column])
+            if len(batch):
+                old = pending[i]
+                pending[i] = batch if old is None or old.empty else pd.concat([old, batch], ignore_index=True)
+                return
+        done[i] = True
+
+    def empty(i: int) -> bool:
+        return pending[i] is None or pending[i].empty
+
+    while True:
+        for i in (0, 1):
+            if empty(i) and not done[i]:
+                pull(i)
+        if (done[0] and empty(0)) or (done[1] and empty(1)):
+            return  # one side has no rows left: no more pairs
+        # Rows below the smaller of the last ticks held are final on both sides (both are in
+        # tick order); more rows of that tick may follow on a side not yet done.
+        lasts = [math.inf if done[i] else pending[i].tick.iat[-1] for i in (0, 1)]
+        bound = min(lasts)
+        cuts = [
+            len(pending[i]) if bound == math.inf else int(pending[i].tick.searchsorted(bound)) for i in (0, 1)
+        ]
+        if cuts == [0, 0]:
+            for i in (0, 1):
+                if lasts[i] == bound:
+                    pull(i)
+            continue
+        ready = [pending[i].iloc[: cuts[i]] for i in (0, 1)]
+        pending[0], pending[1] = (pending[i].iloc[cuts[i] :] for i in (0, 1))
+        if len(ready[0]) and len(ready[1]):
+            yield ready[0].merge(ready[1], on="tick", suffixes=("", "_base"))
+
+
+def _advantage_counts(
+    trace: pd.DataFrame | TableRuns, strategies: list[str], base: str, column: str
+) -> dict[str, tuple[int, int]]:
+    """(periods beating ``base``, periods compared) of each strategy, summed over the seeds:
+    from a DataFrame, or from a table read a run and a batch at a time (``tick`` and ``column``)."""
+    if isinstance(trace, TableRuns):
+        runs: dict[str, set] = {}
+        for scenario, st, seed in trace.runs():
+            runs.setdefault(st, set()).add((scenario, seed))
+
+        def side(st, key):
+            return trace.batches((key[0], st, key[1]), ["tick", column])
+    else:
+        needed = trace[["strategy", "seed", "tick", column]]
+        groups = dict(tuple(needed.groupby(["strategy", "seed"]))) if len(needed) else {}
+        runs = {}
+        for st, seed in groups:
+            runs.setdefault(st, set()).add(seed)
+
+        def side(st, key):
+            return [groups[(st, key)].sort_values("tick", kind="stable")]
+
+    counts = dict.fromkeys(strategies, (0, 0))
+    for key in sorted(runs.get(base, ())):
+        for st in strategies:
+            if key not in runs.get(st, ()):
+                continue
+            wins, ticks = counts[st]
+            for both in paired_ticks(side(st, key), side(base, key), column):
+                wins += int((both[column] > both[f"{column}_base"]).sum())
+                ticks += len(both)
+            counts[st] = (wins, ticks)
+    return counts
+
+
 def paired_table(
     summary: pd.DataFrame,
-    trace: pd.DataFrame,
+    trace: pd.DataFrame | TableRuns,
     strategies: list[str],
     metric: str = "psi",
     baseline: str | None = None,
 ) -> pd.DataFrame:
     """The comparison table (one row per strategy, gains against ``baseline``, default the
-    first strategy) on ``metric`` from the summary and trace rows of one scenario.
+    first strategy) on ``metric`` from the summary and trace rows of one scenario. ``trace``
+    is a DataFrame (``strategy``, ``seed``, ``tick`` and the metric's column), or the trace
+    table as :class:`relaysim.results.TableRuns` narrowed to the scenario, read then one run
+    at a time (two runs' ``tick`` and metric in memory, whatever the size of the trace).
 
     The advantage ratio is over the (seed, tick) pairs both the strategy and the baseline
     recorded (a relay lost early records fewer), and ``advantage_ticks`` says how many those
@@ -276,17 +366,12 @@ def paired_table(
     base = strategies[0] if baseline is None else baseline
     per_seed = summary.pivot_table(index="seed", columns="strategy", values=mean_col)
     oracle = _oracle_flags(summary)
-    sides = {
-        st: trace.loc[trace.strategy == st, ["seed", "tick", trace_col]].dropna(subset=[trace_col])
-        for st in strategies
-    }
+    counts = _advantage_counts(trace, strategies, base, trace_col)
     rows = []
     for st in strategies:
         mean = t_interval(per_seed[st].dropna())
         gain = t_interval((100.0 * (per_seed[st] - per_seed[base]) / per_seed[base]).dropna())
-        both = sides[st].merge(sides[base], on=["seed", "tick"], suffixes=("", "_base"))
-        ticks = len(both)
-        advantage = float((both[trace_col] > both[f"{trace_col}_base"]).mean()) if ticks else math.nan
+        wins, ticks = counts[st]
         rows.append(
             {
                 "strategy": st,
@@ -300,7 +385,7 @@ def paired_table(
                 "gain_pct": gain.mean,
                 "gain_ci_low": gain.low,
                 "gain_ci_high": gain.high,
-                "advantage_ratio": advantage,
+                "advantage_ratio": wins / ticks if ticks else math.nan,
                 "advantage_ticks": ticks,
             }
         )
@@ -351,12 +436,12 @@ def compare_table(
     from relaysim.recorder import partition_value
 
     check_table_options(strategies, metric, baseline)
-    trace_col = metric_columns(metric)[1]
     summary = read_table(out_dir, "summary")
     summary = summary[(summary.scenario == scenario_name) & summary.seed.isin(seeds)]
     one_configuration(summary, str(out_dir))
-    trace = read_table(out_dir, "trace", columns=["scenario", "strategy", "seed", "tick", trace_col])
-    trace = trace[(trace.scenario == scenario_name) & trace.seed.isin(seeds)]
+    chosen = [int(x) for x in seeds]  # pyarrow cannot type an empty value set
+    runs = ds.field("seed").isin(chosen) if chosen else ds.scalar(False)
+    trace = TableRuns(out_dir, "trace").narrowed((ds.field("scenario") == scenario_name) & runs)
     stored = [partition_value(st) for st in strategies]  # names as the partitions hold them
     table = paired_table(
         summary, trace, stored, metric, None if baseline is None else partition_value(baseline)

@@ -14,15 +14,22 @@ import html
 import json
 import os
 import warnings
+from collections.abc import Iterable
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
+import pyarrow.dataset as ds
 
 from relaysim.errors import RelaysimError, ResultsError
-from relaysim.experiment import ORACLE_NOTE, metric_columns, one_configuration, paired_table
+from relaysim.experiment import ORACLE_NOTE, metric_columns, one_configuration, paired_table, paired_ticks
 from relaysim.recorder import TABLES, partition_value
-from relaysim.results import ResultsWarning, load_results
+from relaysim.results import ResultsWarning, TableRuns, read_table, results_folder, warn_incomplete
+
+#: At most this many points per line of a figure: a long run is sampled (docs/results.md).
+MAX_POINTS = 2000
+#: The trace columns of the energy figure (recorded with the energy model on).
+ENERGY_COLUMNS = ("soc", "solar_w", "electrical_w", "altitude_m", "sun_elevation_deg")
 
 
 def _pyplot():
@@ -38,16 +45,31 @@ def _pyplot():
 
 def spectrum(t_s: np.ndarray, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(frequencies in Hz, power) of a uniformly sampled series, mean removed."""
-    x = np.asarray(values, dtype=float) - np.mean(values)
-    dt = float(np.median(np.diff(t_s))) if len(x) > 1 else 1.0
-    return np.fft.rfftfreq(len(x), dt), np.abs(np.fft.rfft(x)) ** 2
+    return _spectrum(_step(t_s), np.array(values, dtype=float))
+
+
+def _step(t_s: np.ndarray) -> float:
+    """The sampling interval of a uniformly sampled series: the median step."""
+    return float(np.median(np.diff(t_s))) if len(t_s) > 1 else 1.0
+
+
+def _spectrum(dt: float, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`spectrum` of ``x`` sampled every ``dt`` s; ``x`` is centred in place (a long
+    run's series is big: no copy of it is made)."""
+    x -= x.mean()
+    power = np.abs(np.fft.rfft(x))
+    power **= 2
+    return np.fft.rfftfreq(len(x), dt), power
 
 
 def dominant_cycle_s(t_s: np.ndarray, values: np.ndarray) -> float:
     """Period (s) of the strongest non-zero frequency of a uniformly sampled series."""
     if len(values) < 4:
         return float("nan")
-    freqs, power = spectrum(t_s, values)
+    return _dominant(*spectrum(t_s, values))
+
+
+def _dominant(freqs: np.ndarray, power: np.ndarray) -> float:
     return 1.0 / freqs[int(np.argmax(power[1:]) + 1)]
 
 
@@ -82,31 +104,98 @@ def _writing(out: Path):
         raise ResultsError(f"cannot write the report to {out}: {exc.strerror or exc}") from None
 
 
+def sample_rows(n: int, max_points: int | None = None) -> np.ndarray:
+    """At most ``max_points`` (default ``MAX_POINTS``) row indices spread evenly over ``n``
+    rows, the first and the last included (every row if there are no more)."""
+    max_points = MAX_POINTS if max_points is None else max_points
+    if n <= max_points:
+        return np.arange(n)
+    return np.unique(np.linspace(0, n - 1, max_points).round().astype(np.int64))
+
+
+def sampled(batches: Iterable[pd.DataFrame], rows: np.ndarray, columns: list[str]) -> pd.DataFrame:
+    """The ``columns`` of the rows at the (sorted) positions ``rows`` of a stream of batches,
+    a batch at a time."""
+    kept, offset = [], 0
+    for batch in batches:
+        lo, hi = np.searchsorted(rows, [offset, offset + len(batch)])
+        if hi > lo:
+            kept.append(batch.iloc[rows[lo:hi] - offset][columns])
+        offset += len(batch)
+    return pd.concat(kept, ignore_index=True) if kept else pd.DataFrame({c: [] for c in columns})
+
+
+def rolling_mean(chunks: Iterable[np.ndarray], window: int, rows: np.ndarray) -> np.ndarray:
+    """``pd.Series(values).rolling(window, min_periods=1).mean()`` at ``rows`` only (NaN
+    skipped; NaN where a window holds no value), with ``values`` given as consecutive
+    ``chunks``: from running sums, a chunk at a time. Drawing a long run needs the smoothed
+    value at a few thousand rows, not at every one, nor the run in memory."""
+    hi = np.asarray(rows, dtype=np.int64) + 1  # the window of row r: values [r + 1 - window, r + 1)
+    lo = np.maximum(hi - window, 0)
+    at = np.unique(np.concatenate([[0], hi, lo]))  # where the running sums are needed
+    sums, counts = np.zeros(len(at)), np.zeros(len(at), dtype=np.int64)
+    total, count, offset = 0.0, 0, 0
+    for chunk in chunks:
+        x = np.asarray(chunk, dtype=float)
+        ok = ~np.isnan(x)
+        running = total + np.cumsum(np.where(ok, x, 0.0))
+        running_n = count + np.cumsum(ok)
+        first, last = np.searchsorted(at, [offset + 1, offset + len(x) + 1])
+        sums[first:last] = running[at[first:last] - offset - 1]
+        counts[first:last] = running_n[at[first:last] - offset - 1]
+        if len(x):
+            total, count, offset = running[-1], int(running_n[-1]), offset + len(x)
+    i, j = np.searchsorted(at, hi), np.searchsorted(at, lo)
+    n = counts[i] - counts[j]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(n > 0, (sums[i] - sums[j]) / n, np.nan)
+
+
+def spectrum_points(
+    freqs: np.ndarray, power: np.ndarray, max_points: int | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """A spectrum for a log-log plot in at most ``max_points`` (default ``MAX_POINTS``)
+    points: the strongest power of each of as many log-spaced bins, at the bin's lowest
+    frequency (peaks stay drawn)."""
+    max_points = MAX_POINTS if max_points is None else max_points
+    if len(freqs) <= max_points:
+        return freqs, power
+    starts = np.unique(np.geomspace(1, len(freqs), max_points).astype(np.int64)) - 1
+    return freqs[starts], np.maximum.reduceat(power, starts)
+
+
 def build_report(
     results: str | Path, out_dir: str | Path, baseline: str | None = None, metric: str = "psi"
 ) -> Path:
     """Write the figures and ``index.html`` into ``out_dir``; returns the HTML path. Gains and
     advantage ratios are against ``baseline`` (default: ``fixed`` if it ran, else the first
-    strategy by name); throughput means ``metric`` (psi, flow or fair: docs/model.md)."""
+    strategy by name); throughput means ``metric`` (psi, flow or fair: docs/model.md).
+
+    The trace is never read whole: the tables read it a run at a time (two runs' tick and
+    metric), each figure the columns it draws of the one seed drawn, at most ``MAX_POINTS``
+    points per line (docs/results.md, "Report")."""
     mean_col, trace_col = metric_columns(metric)
     plt = _pyplot()
     out = _report_folder(results, out_dir)
-    r = load_results(results)
-    if r.trace.empty or r.summary.empty:
+    root = results_folder(results)
+    summary = read_table(root, "summary")
+    trace = TableRuns(root, "trace")
+    runs = trace.runs()
+    if not runs or summary.empty:
         raise ResultsError(f"{results}: no complete runs to report on")
     with _writing(out):
         out.mkdir(parents=True, exist_ok=True)
         probe = out / f".relaysim-write-test-{os.getpid()}"  # fail before drawing, not after
         probe.write_bytes(b"")
         probe.unlink()
-    trace = r.trace.sort_values(["scenario", "strategy", "seed", "tick"])
     # Only scenarios with both a summary and a trace can be drawn (a foreign or skipped file
     # can leave one without the other).
-    scenarios = sorted(set(r.summary.scenario) & set(trace.scenario))
+    scenarios = sorted(set(summary.scenario) & {scenario for scenario, _, _ in runs})
     if not scenarios:
         raise ResultsError(f"{results}: no scenario has both a summary and a trace to report on")
-    summary = r.summary[r.summary.scenario.isin(scenarios)]
+    summary = summary[summary.scenario.isin(scenarios)]
     one_configuration(summary, str(results))
+    warn_incomplete(root, "trace", trace.dataset)
     strategies = list(dict.fromkeys(summary.sort_values("strategy").strategy))
     if baseline is not None and partition_value(baseline) not in strategies:
         raise ResultsError(f"--baseline {baseline!r} did not run in {results} (ran: {', '.join(strategies)})")
@@ -115,8 +204,18 @@ def build_report(
         strategies.remove(first)
         strategies.insert(0, first)
     main = scenarios[0]
-    seed = int(trace[trace.scenario == main].seed.min())
-    one = trace[(trace.scenario == main) & (trace.seed == seed)]
+    seed = min(s for scenario, _, s in runs if scenario == main)
+    # The runs drawn: the first scenario's lowest seed, each strategy that has a trace there.
+    drawn = {st: (main, st, seed) for st in strategies if (main, st, seed) in set(runs)}
+
+    def stream(st: str, columns: list[str]):
+        """Some columns of a drawn run, in tick order, a batch at a time."""
+        return trace.batches(drawn[st], columns)
+
+    def points(st: str, columns: list[str]) -> pd.DataFrame:
+        """The drawn run's rows at :func:`sample_rows`."""
+        return sampled(stream(st, columns), sample_rows(trace.count(drawn[st])), columns)
+
     figures: list[tuple[str, str]] = []
 
     def save(fig, name, caption):
@@ -130,8 +229,8 @@ def build_report(
 
     # Fig. 10: trajectories in top view, with the mission-UAV paths from the stored scenario.
     fig, ax = plt.subplots(figsize=(10, 4.5))
-    for st in strategies:
-        g = one[one.strategy == st]
+    for st in drawn:
+        g = points(st, ["relay_x_m", "relay_y_m"])
         ax.plot(g.relay_x_m / 1e3, g.relay_y_m / 1e3, label=f"relay: {st}")
     paths = _mission_paths(results, main)
     for name, xy in paths.items():
@@ -144,12 +243,14 @@ def build_report(
     _legend(ax)
     save(fig, "trajectories.png", "Relay trajectories in top view, mission paths dashed (cf. Fig. 10)")
 
-    # Fig. 11a / 13b / 15a: instantaneous throughput.
+    # Fig. 11a / 13b / 15a: instantaneous throughput, a rolling mean over 1/200 of the run.
     fig, ax = plt.subplots(figsize=(9, 4))
-    for st in strategies:
-        g = one[one.strategy == st]
-        window = max(1, len(g) // 200)
-        ax.plot(g.time_s, g[trace_col].rolling(window, min_periods=1).mean(), lw=0.8, label=st)
+    for st in drawn:
+        n = trace.count(drawn[st])
+        rows = sample_rows(n)
+        values = (b[trace_col].to_numpy() for b in stream(st, [trace_col]))
+        smooth = rolling_mean(values, max(1, n // 200), rows)
+        ax.plot(sampled(stream(st, ["time_s"]), rows, ["time_s"]).time_s, smooth, lw=0.8, label=st)
     ax.set(
         xlabel="time (s)",
         ylabel=f"{metric} (bit/s)",
@@ -161,7 +262,10 @@ def build_report(
     # Fig. 11b / 15b: mean throughput with intervals across seeds (the comparison table's).
     tables = {
         scenario: paired_table(
-            s, trace[trace.scenario == scenario], [x for x in strategies if x in set(s.strategy)], metric
+            s,
+            trace.narrowed(ds.field("scenario") == scenario),
+            [x for x in strategies if x in set(s.strategy)],
+            metric,
         )
         for scenario, s in summary.groupby("scenario")
     }
@@ -172,13 +276,19 @@ def build_report(
     ax.set(ylabel=f"mean {metric} (bit/s)", title=f"{main}: mean {metric}, 95% CI over seeds")
     save(fig, "mean_throughput.png", "Mean throughput with 95 % intervals across seeds (cf. Figs. 11b, 15b)")
 
-    # Fig. 12: advantage ratio over time against the first strategy.
+    # Fig. 12: advantage ratio over time against the first strategy, over the periods both
+    # recorded (as in the table: its last value is the table's ratio for this seed).
     base = strategies[0]
-    wide = one.pivot_table(index="time_s", columns="strategy", values=trace_col)
     fig, ax = plt.subplots(figsize=(9, 4))
-    for st in strategies[1:]:
-        wins = (wide[st] > wide[base]).astype(float)
-        ax.plot(wide.index, wins.expanding().mean(), label=f"{st} over {base}")
+    if base in drawn:
+        for st in [x for x in strategies[1:] if x in drawn]:
+            time_s, share = _advantage_curve(
+                stream(st, ["tick", "time_s", trace_col]),
+                stream(base, ["tick", trace_col]),
+                trace_col,
+                sample_rows(trace.count(drawn[st])),
+            )
+            ax.plot(time_s, share, label=f"{st} over {base}")
     ax.set(
         xlabel="time (s)",
         ylabel="advantage ratio",
@@ -192,14 +302,22 @@ def build_report(
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(11, 4))
     cycles = {}
     for c, st in enumerate(strategies):
-        g = one[one.strategy == st]
-        a1.plot(g.time_s, g.sum_csi, lw=0.6, label=st)
-        steady = g[g.time_s >= g.time_s.min() + 0.1 * (g.time_s.max() - g.time_s.min())]
-        freqs, power = spectrum(steady.time_s.to_numpy(), steady.sum_csi.to_numpy())
+        if st not in drawn:
+            continue
+        drawn_rows, dt, csi = _steady_csi(
+            lambda st=st: stream(st, ["time_s", "sum_csi"]), trace.count(drawn[st])
+        )
+        a1.plot(drawn_rows.time_s, drawn_rows.sum_csi, lw=0.6, label=st)
         color = f"C{c}"
-        a2.loglog(freqs[1:], power[1:], lw=0.6, label=st, color=color)
-        cycles[st] = dominant_cycle_s(steady.time_s.to_numpy(), steady.sum_csi.to_numpy())
-        a2.axvline(1.0 / cycles[st], color=color, ls=":", lw=1)
+        if len(csi) >= 4:  # as dominant_cycle_s, from the one spectrum
+            freqs, power = _spectrum(dt, csi)  # csi is not needed after
+            a2.loglog(*spectrum_points(freqs[1:], power[1:]), lw=0.6, label=st, color=color)
+            cycles[st] = _dominant(freqs, power)
+            a2.axvline(1.0 / cycles[st], color=color, ls=":", lw=1)
+            del freqs, power
+        else:
+            cycles[st] = float("nan")
+        del csi
     a1.set(xlabel="time (s)", ylabel="sum of CSI", title="sum of CSI")
     a2.set(xlabel="frequency (Hz)", ylabel="power", title="FFT of the sum of CSI (after the first tenth)")
     _legend(a1)
@@ -223,9 +341,14 @@ def build_report(
     )
 
     # The solar-powered relay's day (energy on): state of charge, power in and out, altitude.
-    if "soc" in one.columns and one.soc.notna().any():
-        fig, caption = _energy_day(plt, one, summary[summary.scenario == main], strategies, main, seed)
-        save(fig, "energy_day.png", caption)
+    if set(ENERGY_COLUMNS) <= set(trace.columns):
+        day = {st: points(st, ["time_s", *ENERGY_COLUMNS]) for st in drawn}
+        day = {st: g for st, g in day.items() if g.soc.notna().any()}
+        if day:
+            # Night from the longest trace (a lost relay's trace ends early).
+            longest = max(day, key=lambda st: trace.count(drawn[st]))
+            fig, caption = _energy_day(plt, day, longest, summary[summary.scenario == main], main, seed)
+            save(fig, "energy_day.png", caption)
 
     comparison = _comparison(tables)
     page = out / "index.html"
@@ -234,25 +357,75 @@ def build_report(
     return page
 
 
+def _advantage_curve(side, base, column: str, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(time, share of the periods so far beating ``base``) over the ticks both recorded, at
+    the paired rows that are ``side``'s rows ``rows`` and at the last pair (the seed's ratio)."""
+
+    def numbered(batches):
+        offset = 0
+        for b in batches:
+            yield b.assign(_row=np.arange(offset, offset + len(b)))
+            offset += len(b)
+
+    times, shares, wins, count, last = [], [], 0, 0, None
+    for both in paired_ticks(numbered(side), base, column):
+        beat = (both[column] > both[f"{column}_base"]).to_numpy()
+        share = (wins + np.cumsum(beat)) / (count + np.arange(1, len(beat) + 1))
+        keep = np.isin(both._row.to_numpy(), rows)
+        times.append(both.time_s.to_numpy()[keep])
+        shares.append(share[keep])
+        wins, count = wins + int(beat.sum()), count + len(beat)
+        last = (both.time_s.iat[-1], share[-1])
+    if last is not None and (not len(times[-1]) or times[-1][-1] != last[0]):
+        times.append(np.array([last[0]]))
+        shares.append(np.array([last[1]]))
+    return (np.concatenate(times), np.concatenate(shares)) if times else (np.array([]), np.array([]))
+
+
+def _steady_csi(batches, n: int) -> tuple[pd.DataFrame, float, np.ndarray]:
+    """From a run's ``time_s`` and ``sum_csi`` (``batches()``: a fresh stream of them, in tick
+    order, of ``n`` rows): the rows at :func:`sample_rows` (to draw), and the series after the
+    run's first tenth (for the FFT): its sampling interval and its values, the one series held
+    whole."""
+    start = end = None
+    for b in batches():  # the time span: time_s grows with tick
+        start = b.time_s.iat[0] if start is None else start
+        end = b.time_s.iat[-1]
+    if start is None:
+        return pd.DataFrame({"time_s": [], "sum_csi": []}), 1.0, np.array([])
+    cut = start + 0.1 * (end - start)
+    time_s, csi, held = np.empty(n), np.empty(n), 0
+
+    def steady_part(stream):
+        nonlocal held
+        for b in stream:
+            steady = b[b.time_s >= cut]
+            time_s[held : held + len(steady)] = steady.time_s.to_numpy()
+            csi[held : held + len(steady)] = steady.sum_csi.to_numpy()
+            held += len(steady)
+            yield b
+
+    drawn = sampled(steady_part(batches()), sample_rows(n), ["time_s", "sum_csi"])
+    return drawn, _step(time_s[:held]), csi[:held]
+
+
 def _legend(ax, fontsize: int = 8, **kw) -> None:
     """A legend, if anything drawn has a label (one strategy's advantage figure has none)."""
     if ax.get_legend_handles_labels()[0]:
         ax.legend(fontsize=fontsize, **kw)
 
 
-def _energy_day(plt, one, summary, strategies: list[str], scenario: str, seed: int):
+def _energy_day(plt, day: dict[str, pd.DataFrame], longest: str, summary, scenario: str, seed: int):
     """The figure of a day with the energy model on (night shaded: the sun below the horizon)
-    and its caption with each strategy's least state of charge and whether it was energy-neutral."""
+    from each strategy's sampled rows (``day``), and its caption with each strategy's least
+    state of charge and whether it was energy-neutral."""
     fig, axes = plt.subplots(3, 1, figsize=(10, 8), sharex=True)
-    drawn = [st for st in strategies if one[one.strategy == st].soc.notna().any()]
-    # Night from the longest trace (a lost relay's trace ends early).
-    first = max((one[one.strategy == st] for st in drawn), key=len)
+    first = day[longest]
     hours = first.time_s.to_numpy() / 3600.0
     night = (first.sun_elevation_deg < 0).to_numpy()
     for ax in axes:
         ax.fill_between(hours, 0, 1, where=night, transform=ax.get_xaxis_transform(), color="0.85", lw=0)
-    for c, st in enumerate(drawn):
-        g = one[one.strategy == st]
+    for c, (st, g) in enumerate(day.items()):
         h = g.time_s / 3600.0
         color = f"C{c}"
         axes[0].plot(h, g.soc, color=color, label=st)
@@ -267,7 +440,7 @@ def _energy_day(plt, one, summary, strategies: list[str], scenario: str, seed: i
     for ax in axes:
         _legend(ax, fontsize=7, loc="upper right")
     parts = []
-    for st in drawn:
+    for st in day:
         row = summary[(summary.strategy == st) & (summary.seed == seed)]
         if row.empty or "soc_min" not in row:
             continue

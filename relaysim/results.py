@@ -8,11 +8,16 @@ A results folder is shared and long-lived, so reading it does not trust it: what
 read (a file that is not Parquet or not relaysim's, one whose columns conflict with the others, a
 folder that is not ``scenario=S/strategy=X/seed=N``, a corrupt run manifest) is skipped with a
 :class:`ResultsWarning` that names it, and the rest is read.
+
+A trace can be far larger than memory as a DataFrame (a few hundred bytes a row): ``load_results``
+reads only the ``tables`` asked for, :func:`read_table` only the ``columns`` and rows (``filter``)
+asked for, and :class:`TableRuns` reads a table one run at a time (docs/results.md, "Big traces").
 """
 
 from __future__ import annotations
 
 import ast
+import contextlib
 import json
 import re
 import sys
@@ -22,6 +27,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pandas as pd
 import pyarrow as pa
 import pyarrow.dataset as ds
@@ -212,23 +218,178 @@ def read_table(path: str | Path, table: str, filter=None, columns: list[str] | N
     return _to_pandas(open_table(path, table), folder, filter, columns)
 
 
-def load_results(path: str | Path = "results", filter=None) -> Results:
-    """All tables of the results folder at ``path``. Raises :class:`ResultsError` if there are
-    none; skips what cannot be read with a :class:`ResultsWarning`."""
+#: What :func:`load_results` can read: the four Parquet tables and the run manifests.
+LOADABLE = (*TABLES, "runs")
+
+
+def results_folder(path: str | Path) -> Path:
+    """``path`` if it is a results folder (it has one of the tables), else one line saying not."""
     root = Path(path)
     if not root.is_dir() or not any((root / t).is_dir() for t in TABLES):
         raise ResultsError(f"{root}: not a relaysim results folder (no {', '.join(TABLES)} tables)")
-    tables = {t: read_table(root, t, filter) for t in TABLES}
-    for scenario, found in mixed_configurations(tables["summary"]).items():
+    return root
+
+
+def _loadable(tables) -> tuple[str, ...]:
+    chosen = (tables,) if isinstance(tables, str) else tuple(tables)
+    for t in chosen:
+        if t not in LOADABLE:
+            raise ResultsError(f"unknown table {_short(repr(t), 40)}; tables: {', '.join(LOADABLE)}")
+    if not chosen:
+        raise ResultsError(f"no table asked for; tables: {', '.join(LOADABLE)}")
+    return chosen
+
+
+def load_results(path: str | Path = "results", filter=None, tables=LOADABLE) -> Results:
+    """The tables of the results folder at ``path`` (``tables``, default all of ``LOADABLE``;
+    the others are empty DataFrames), rows restricted by ``filter`` (a pyarrow expression, see
+    :func:`read_table`). A trace holds a row per recorded period: for a big one, ask for
+    ``tables=("summary", "runs")`` and read the trace with :func:`read_table` (``columns``,
+    ``filter``) or :class:`TableRuns` (docs/results.md, "Big traces"). Raises
+    :class:`ResultsError` if ``path`` has no tables; skips what cannot be read with a
+    :class:`ResultsWarning`."""
+    root = results_folder(path)
+    chosen = _loadable(tables)
+    if "summary" in chosen:
+        summary = read_table(root, "summary", filter)
+    elif (root / "summary").is_dir():  # only what says whether a scenario mixes configurations
+        table = open_table(root, "summary")
+        held = [c for c in ("scenario", "model_hash") if c in table.schema.names]
+        summary = _to_pandas(table, root / "summary", columns=held)
+    else:
+        summary = pd.DataFrame()
+    loaded = {t: read_table(root, t, filter) if t in chosen else pd.DataFrame() for t in TABLES[:2]}
+    loaded["summary"] = summary if "summary" in chosen else pd.DataFrame()
+    names = read_table(root, "link_summary", filter) if {"links", "link_summary"} & set(chosen) else None
+    loaded["link_summary"] = names if "link_summary" in chosen else pd.DataFrame()
+    for scenario, found in mixed_configurations(summary).items():
         _warn(
             f"{root}: scenario '{scenario}' holds runs of {len(found)} configurations (model_hash "
             f"{', '.join(found[:3])}): group by model_hash, not by scenario alone"
         )
-    links, names = tables["links"], tables["link_summary"]
-    if not links.empty and not names.empty:
+    links = loaded["links"]
+    if not links.empty and names is not None and not names.empty:
         keys = [*PARTITIONS, "link"]
-        tables["links"] = links.merge(names[[*keys, "node"]], on=keys, how="left")
-    return Results(**tables, runs=read_manifests(root))
+        loaded["links"] = links.merge(names[[*keys, "node"]], on=keys, how="left")
+    runs = read_manifests(root) if "runs" in chosen else pd.DataFrame(columns=_RUN_COLUMNS)
+    return Results(**loaded, runs=runs)
+
+
+class TableRuns:
+    """One table of a results folder, read a run at a time (never whole): the runs it holds
+    and, for one run, only the columns asked for, whole (:meth:`read`) or a record batch at a
+    time (:meth:`batches`). What a trace too big for memory needs.
+
+    ``condition`` (a pyarrow expression, e.g. ``field("scenario") == "s"``) narrows the runs
+    (on the partition columns) and the rows read. Unreadable files are skipped with a
+    :class:`ResultsWarning` when the table is opened (see :func:`open_table`)."""
+
+    def __init__(self, path: str | Path, table: str, condition=None, *, _dataset=None) -> None:
+        self.folder = Path(path) / table
+        self.dataset = open_table(path, table) if _dataset is None else _dataset
+        self.condition = condition
+        self._index: dict[tuple[str, str, int], list[ds.Fragment]] | None = None
+        self._ordered: dict[tuple[str, str, int], bool] = {}
+
+    def narrowed(self, condition) -> TableRuns:
+        """The same table, its runs and rows narrowed further by ``condition``."""
+        both = condition if self.condition is None else self.condition & condition
+        return TableRuns(self.folder.parent, self.folder.name, both, _dataset=self.dataset)
+
+    @property
+    def columns(self) -> list[str]:
+        return list(self.dataset.schema.names)
+
+    def _fragments(self) -> dict[tuple[str, str, int], list[ds.Fragment]]:
+        if self._index is None:
+            index: dict[tuple[str, str, int], list[ds.Fragment]] = {}
+            with self._reading():
+                fragments = list(self.dataset.get_fragments(self.condition))
+            for f in fragments:
+                k = ds.get_partition_keys(f.partition_expression)
+                index.setdefault((k["scenario"], k["strategy"], int(k["seed"])), []).append(f)
+            self._index = index
+        return self._index
+
+    @contextlib.contextmanager
+    def _reading(self):
+        try:
+            yield
+        except (OSError, ValueError, TypeError, pa.ArrowException) as exc:
+            raise ResultsError(f"{self.folder}: cannot read: {_first_line(exc)}") from None
+
+    def runs(self) -> list[tuple[str, str, int]]:
+        """The (scenario, strategy, seed) of every run with a file in the table, sorted."""
+        return sorted(self._fragments())
+
+    def _one(self, run: tuple[str, str, int]) -> ds.Dataset:
+        fragments = self._fragments().get(tuple(run), [])
+        return ds.FileSystemDataset(
+            fragments, self.dataset.schema, ds.ParquetFileFormat(), pafs.LocalFileSystem()
+        )
+
+    def _check(self, columns: list[str]) -> list[str]:
+        missing = [c for c in columns if c not in self.columns]
+        if missing:
+            raise ResultsError(f"{self.folder}: no column '{missing[0]}' in {self.folder.name}")
+        return list(columns)
+
+    def _scan(self, run: tuple[str, str, int], columns: list[str]) -> Iterator[pa.RecordBatch]:
+        # File by file in file order (a run's files sort as recorded), on this thread: a batch
+        # in memory, not a scanner's readahead of dozens.
+        with self._reading():
+            for f in self._fragments().get(tuple(run), []):
+                yield from f.to_batches(
+                    schema=self.dataset.schema,
+                    columns=columns,
+                    filter=self.condition,
+                    use_threads=False,
+                )
+
+    def count(self, run: tuple[str, str, int]) -> int:
+        """How many rows of the run meet ``condition``."""
+        with self._reading():
+            return self._one(run).count_rows(filter=self.condition)
+
+    def read(self, run: tuple[str, str, int], columns: list[str]) -> pd.DataFrame:
+        """The ``columns`` of one run's rows (those meeting ``condition``), in ``tick`` order
+        where ``tick`` is among them (as recorded; sorted only if the files disagree)."""
+        columns = self._check(columns)
+        with self._reading():
+            schema = pa.schema([self.dataset.schema.field(c) for c in columns])
+            df = pa.Table.from_batches(self._scan(run, columns), schema)
+            df = df.to_pandas()
+        if "tick" in df.columns and not df.tick.is_monotonic_increasing:
+            df = df.sort_values("tick", kind="stable").reset_index(drop=True)
+        return df
+
+    def in_order(self, run: tuple[str, str, int]) -> bool:
+        """Whether the run's rows are stored in ``tick`` order (as relaysim writes them; a file
+        added by hand may break it). Reads the ``tick`` column a batch at a time, once."""
+        if run not in self._ordered:
+            last, ordered = None, True
+            for b in self._scan(run, ["tick"]) if "tick" in self.columns else ():
+                ticks = b.column(0).to_numpy(zero_copy_only=False)
+                if len(ticks) and (
+                    (last is not None and ticks[0] < last) or bool((np.diff(ticks) < 0).any())
+                ):
+                    ordered = False
+                    break
+                last = ticks[-1] if len(ticks) else last
+            self._ordered[run] = ordered
+        return self._ordered[run]
+
+    def batches(self, run: tuple[str, str, int], columns: list[str]) -> Iterator[pd.DataFrame]:
+        """The ``columns`` of one run's rows, in ``tick`` order, a record batch at a time: the
+        memory of a batch, whatever the length of the run (a run whose files are out of tick
+        order is read whole and sorted, as :meth:`read`)."""
+        columns = self._check(columns)
+        if not self.in_order(run):
+            yield self.read(run, columns)
+            return
+        for b in self._scan(run, columns):
+            if b.num_rows:
+                yield b.to_pandas()
 
 
 def mixed_configurations(summary: pd.DataFrame) -> dict[str, list[str]]:
@@ -521,25 +682,9 @@ def _incomplete_runs(root: Path, table: str, dataset: ds.Dataset, condition=None
     return {part: s for part, s in status.items() if s != "complete"}
 
 
-def query(
-    path: str | Path,
-    table: str = "summary",
-    where: str | None = None,
-    group_by: list[str] | None = None,
-    metrics: list[str] | None = None,
-) -> pd.DataFrame:
-    """Rows of a results table, filtered (pushed down to the partitions), optionally grouped.
-
-    ``metrics`` are ``column`` (mean) or ``agg(column)`` with agg one of ``AGGREGATES``. Runs
-    in the query that are not complete are named in a :class:`ResultsWarning`."""
-    if table not in TABLES:
-        raise ResultsError(f"unknown table '{table}'; tables: {', '.join(TABLES)}")
-    root = Path(path)
-    if not (root / table).is_dir():
-        raise ResultsError(f"{root}: no '{table}' table (is this a relaysim results folder?)")
-    dataset = open_table(root, table)
-    condition = parse_where(where, dataset.schema, table) if where else None
-    df = _to_pandas(dataset, root / table, condition)
+def warn_incomplete(root: Path, table: str, dataset: ds.Dataset, condition=None) -> None:
+    """A :class:`ResultsWarning` naming the runs of ``table`` (as far as ``condition`` prunes
+    partitions) that are not complete, if any (see :func:`_incomplete_runs`)."""
     unfinished = _incomplete_runs(root, table, dataset, condition)
     if unfinished:
         listed = [f"{part} ({_NOT_COMPLETE.get(s, s)})" for part, s in unfinished.items()]
@@ -549,26 +694,82 @@ def query(
             f"{runs} not complete in {root} (their rows may be missing or partial): "
             f"{', '.join(listed[:10])}{more}"
         )
+
+
+def _names(option: str, names: list[str] | None) -> list[str]:
+    """The column names of ``--group-by`` or ``--metrics``: none empty, none twice."""
+    names = [n.strip() for n in names or []]
+    if names and not any(names):
+        raise ResultsError(f"{option}: no column given; give comma-separated names")
+    if any(not n for n in names):
+        raise ResultsError(
+            f"{option}: an empty column name in {_short(','.join(names), 60)!r}; give comma-separated names"
+        )
+    twice = next((n for i, n in enumerate(names) if n in names[:i]), None)
+    if twice is not None:
+        raise ResultsError(f"{option}: {_short(twice, 40)!r} is given twice")
+    return names
+
+
+def _metric(text: str) -> tuple[str, str]:
+    """(aggregate, column) of ``column`` (the mean) or ``agg(column)``."""
+    match = re.fullmatch(r"(\w+)\s*\(\s*(\w+)\s*\)", text)
+    return (match.group(1), match.group(2)) if match else ("mean", text)
+
+
+def query(
+    path: str | Path,
+    table: str = "summary",
+    where: str | None = None,
+    group_by: list[str] | None = None,
+    metrics: list[str] | None = None,
+) -> pd.DataFrame:
+    """Rows of a results table, filtered (pushed down to the partitions), optionally grouped.
+
+    ``metrics`` are ``column`` (mean) or ``agg(column)`` with agg one of ``AGGREGATES``. With
+    ``group_by`` or ``metrics``, only the columns they name are read. Runs in the query that
+    are not complete are named in a :class:`ResultsWarning`."""
+    if table not in TABLES:
+        raise ResultsError(f"unknown table '{table}'; tables: {', '.join(TABLES)}")
+    root = Path(path)
+    if not (root / table).is_dir():
+        raise ResultsError(f"{root}: no '{table}' table (is this a relaysim results folder?)")
+    group_by, metrics = _names("--group-by", group_by), _names("--metrics", metrics)
+    dataset = open_table(root, table)
+    held = dataset.schema.names
+    condition = parse_where(where, dataset.schema, table) if where else None
     for col in group_by or []:
-        if col not in df.columns:
-            raise ResultsError(f"--group-by: no column '{col}' in {table}; columns: {', '.join(df.columns)}")
-    if not metrics:
-        return df if not group_by else df.groupby(group_by, as_index=False).size()
-    named = {}
-    for m in metrics:
-        match = re.fullmatch(r"(\w+)\((\w+)\)|(\w+)", m.strip())
-        agg, col = (match.group(1), match.group(2)) if match and match.group(1) else ("mean", m.strip())
+        if col not in held:
+            raise ResultsError(f"--group-by: no column '{col}' in {table}; columns: {', '.join(held)}")
+    named: dict[str, tuple[str, str]] = {}
+    for m in metrics or []:
+        agg, col = _metric(m)
         if agg not in AGGREGATES:
             raise ResultsError(f"--metrics: unknown aggregate '{agg}'; use one of {', '.join(AGGREGATES)}")
-        if col not in df.columns:
-            raise ResultsError(f"--metrics: no column '{col}' in {table}; columns: {', '.join(df.columns)}")
+        if col not in held:
+            raise ResultsError(f"--metrics: no column '{col}' in {table}; columns: {', '.join(held)}")
+        name = f"{agg}_{col}"
+        if name in named:
+            raise ResultsError(f"--metrics: {m!r} is {agg}({col}), given twice")
+        if name in (group_by or []):
+            raise ResultsError(f"--metrics: {m!r} would be named '{name}', a --group-by column")
+        named[name] = (col, agg)
+    needed = (
+        None
+        if not group_by and not metrics
+        else list(dict.fromkeys([*(group_by or []), *(c for c, _ in named.values())]))
+    )
+    df = _to_pandas(dataset, root / table, condition, needed)
+    warn_incomplete(root, table, dataset, condition)
+    if not metrics:
+        return df if not group_by else df.groupby(group_by, as_index=False).size()
+    for col, agg in named.values():
         if agg in NUMERIC_AGGREGATES and not pd.api.types.is_numeric_dtype(df[col]):
-            held = "text" if pd.api.types.is_string_dtype(df[col]) else f"{df[col].dtype} values"
+            held_kind = "text" if pd.api.types.is_string_dtype(df[col]) else f"{df[col].dtype} values"
             raise ResultsError(
-                f"--metrics: column '{col}' holds {held}, not numbers; {agg} needs a numeric column "
+                f"--metrics: column '{col}' holds {held_kind}, not numbers; {agg} needs a numeric column "
                 "(count, min and max work on any)"
             )
-        named[f"{agg}_{col}"] = (col, agg)
     try:
         if group_by:
             return df.groupby(group_by, as_index=False).agg(**named)

@@ -424,7 +424,8 @@ def _short_run(factory, params, s: Scenario, problems: list[str]) -> None:
             except RelaysimError as exc:
                 problems.append(f"a short run in {mode} mode failed: {exc}")
                 return
-            traces[mode] = load_results(f"{out}/{mode}").trace.sort_values("tick").reset_index(drop=True)
+            trace = load_results(f"{out}/{mode}", tables=("trace",)).trace
+            traces[mode] = trace.sort_values("tick").reset_index(drop=True)
     if len(modes) == 2:
         event, fused = traces["event"], traces["fused"]
         try:

@@ -406,7 +406,10 @@ def test_report_on_a_hostile_folder_skips_what_it_cannot_read(results, tmp_path)
     )
     r, warned = invoke("report", results, "--out", tmp_path / "rep")
     assert r.exit_code == 0, r.output
-    for fragment in ("part-x.parquet: its column", "seed 'abc'", "skipped run manifest", "scenario.json"):
+    # The report reads the summary and the trace (not the manifests): it names the run whose
+    # manifest cannot be read as not complete.
+    capf1 = f"{CAPF1} (no readable manifest)"
+    for fragment in ("part-x.parquet: its column", "seed 'abc'", capf1, "scenario.json"):
         assert warned_about(warned, fragment), (fragment, warned)
     page = (tmp_path / "rep" / "index.html").read_text()
     assert page.count("<img") == 6 and "<td>tiny</td>" in page and "<td>aaa</td>" not in page
