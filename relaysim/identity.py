@@ -41,9 +41,27 @@ def _digest(value: Any) -> str:
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
+#: Model sections added after model hashes were first stored: left out when absent (None), so
+#: every model hash of a scenario without them stays what it was.
+ADDED_SECTIONS = ("wind",)
+
+
 def model_part(doc: dict[str, Any]) -> dict[str, Any]:
-    """The model of a scenario document (``Scenario.model_dump(mode="json")``)."""
-    return {k: v for k, v in doc.items() if k not in NOT_MODEL and k != "derived"}
+    """The model of a scenario document (``Scenario.model_dump(mode="json")``). A wind read from
+    a file adds the file's SHA-256 (``wind_file_sha256``): the model is the file's content, not
+    only its name."""
+    part = {
+        k: v
+        for k, v in doc.items()
+        if k not in NOT_MODEL and k != "derived" and not (k in ADDED_SECTIONS and v is None)
+    }
+    wind = part.get("wind")
+    if isinstance(wind, dict):
+        era5 = wind.get("era5")
+        path = wind.get("file") or (era5.get("path") if isinstance(era5, dict) else None)
+        if isinstance(path, str):
+            part["wind_file_sha256"] = _file_sha256(path)
+    return part
 
 
 def model_hash(doc: dict[str, Any]) -> str:

@@ -47,3 +47,27 @@ def turn(hx: float, hy: float, dx: float, dy: float, max_turn_rad: float) -> tup
     nx, ny = hx * c - hy * s, hx * s + hy * c
     n = math.sqrt(nx * nx + ny * ny)
     return nx / n, ny / n, angle
+
+
+@kernel
+def air_heading(dx: float, dy: float, we: float, wn: float, v: float) -> tuple[float, float, bool]:
+    """The wind triangle: the air velocity ``(ax, ay)`` (magnitude ``v``, the airspeed) whose ground
+    velocity ``(ax + we, ay + wn)`` points along ``(dx, dy)``, and ``ok``.
+
+    With ``u`` the unit vector of ``(dx, dy)`` and ``p = w - (w.u) u`` the crosswind, the relay
+    cancels the crosswind and flies the rest of its airspeed along ``u``: ``a = sqrt(v^2 - |p|^2)``,
+    air velocity ``a u - p``, ground velocity ``(a + w.u) u`` (ground speed ``a + w.u``).
+    ``ok`` is False when the track cannot be flown: the crosswind is at least the airspeed
+    (``|p| >= v``; then it heads straight into the crosswind, ``-v p / |p|``), or a headwind
+    leaves no forward ground speed (``a + w.u <= 0``; the heading is still ``a u - p``).
+    ``(dx, dy)`` must be finite and non-zero (as for :func:`steer`); ``v > 0``."""
+    norm = math.hypot(dx, dy)
+    ux, uy = dx / norm, dy / norm
+    along = we * ux + wn * uy
+    px, py = we - along * ux, wn - along * uy
+    cross2 = px * px + py * py
+    if cross2 >= v * v:
+        c = math.sqrt(cross2)
+        return -v * px / c, -v * py / c, False
+    a = math.sqrt(v * v - cross2)
+    return a * ux - px, a * uy - py, a + along > 0.0

@@ -18,6 +18,8 @@ from typing import TYPE_CHECKING, Annotated, Any, Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from relaysim.wind import Wind
+
 if TYPE_CHECKING:
     from relaysim.rates import RateTable
 
@@ -336,6 +338,8 @@ class Scenario(_Model):
     #: The solar-powered relay's energy model; null: a massless point at constant speed and
     #: altitude (the paper).
     energy: Energy | None = None
+    #: The moving air (relaysim/wind.py); null: still air. Not yet flown by the engine.
+    wind: Wind | None = None
 
     @model_validator(mode="after")
     def _cross_checks(self) -> Scenario:
@@ -391,6 +395,8 @@ class Scenario(_Model):
                     "or raise wing_area_m2, cl_max or max_speed_mps)"
                 )
             self._check_flight_envelope()
+        if self.wind is not None:
+            self.wind.check_clock(self.control_period_s)
         return self
 
     def _check_flight_envelope(self) -> None:
@@ -537,8 +543,16 @@ class Scenario(_Model):
                 "config_hash": self.config_hash,
                 "model_hash": self.model_hash,
                 **({"energy": self._energy_derived()} if self.energy is not None else {}),
+                **({"wind": self._wind_derived()} if self.wind is not None else {}),
             },
         }
+
+    def _wind_derived(self) -> dict[str, Any]:
+        """What the wind section resolves to at the relay's start altitude at t = 0 (reads a
+        wind file; ScenarioError in one line if it cannot)."""
+        assert self.wind is not None
+        start = self.start_datetime if self.start_utc is not None else None
+        return self.wind.describe(self.relay.altitude_m, start)
 
     def _energy_derived(self, at: float | None = None) -> dict[str, float]:
         """What the energy model implies at the relay's start (docs/model.md, "Energy"), or at

@@ -196,6 +196,8 @@ def simulate_with(
 ) -> RunResult:
     """Run an already built strategy object on ``s`` (the scenario's strategy name is only
     used when ``origin`` is given)."""
+    if s.wind is not None:  # relaysim/wind.py is not wired in yet: refuse it rather than ignore it
+        raise ScenarioError("wind: the engine does not fly in wind yet; remove the wind section to run")
     if origin is None:
         cls = type(strat)
         name = str(getattr(strat, "name", cls.__name__))
