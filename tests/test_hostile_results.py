@@ -286,7 +286,7 @@ TOO_DEEP = "not " * 5000 + "seed == 1"
         ),
         (
             ["--where", "seed == 123456789012345678901234567890"],
-            "--where: the integer 123456789012345678901234567890 is too large",
+            "--where: the integer 12345678...(30 digits) is too large",
         ),
         (["--where", TOO_DEEP], "is nested too deeply; simplify it"),
         (["--where", "seed == " + "-" * 3000 + "1"], "is nested too deeply; simplify it"),
