@@ -5,7 +5,10 @@ of mission UAVs.
 Timings are wall-clock medians over repeated runs in this process, after a warm-up run that
 compiles (or loads from the on-disk cache) every kernel, all measured in one process so ratios
 compare like with like. The floor is fused mode's compiled stretch (the same period steps and
-decision kernel) over one block drawn beforehand: no SimPy, no blocks, no recording. Start-up
+decision kernel) over one block drawn beforehand: no SimPy, no blocks, no recording. Since the
+floor is the engine's own code, it slows down with the engine's shared steps; the independent
+reference (:mod:`relaysim.reference`, the same physics as a bare loop written apart from the
+engine) does not, and fused capf is timed against it too (:func:`time_reference`). Start-up
 and memory are measured in fresh processes, so they are not mixed with this process's state.
 """
 
@@ -94,6 +97,38 @@ def time_floor(
         run(world.state, 0, periods, False, False)
         samples.append((time.perf_counter() - started) / periods * 1e9)
     return Timing(strategy, "floor", periods, samples[1:])  # the first call may compile
+
+
+def time_reference(
+    scenario: str,
+    periods: int,
+    rounds: int,
+    every: int,
+    progress=None,
+    overrides: tuple[str, ...] = (),
+) -> dict[str, list[float]]:
+    """Nanoseconds per period of fused capf (whole runs, as :func:`time_runs`), its floor (as
+    :func:`time_floor`) and the independent reference (:func:`relaysim.reference.run_reference`:
+    ``reference``, its ``world`` part, positions and fading, and its ``periods`` part, the
+    periods' arithmetic), ``rounds`` times each, alternating (fused, floor, reference, fused,
+    ...) so that the machine's drift falls on all three alike. Raises
+    :class:`relaysim.reference.ReferenceUnsupported` before timing anything if the reference
+    does not model the scenario."""
+    from relaysim.reference import inputs_from, run_reference
+
+    s = load_scenario(find_scenario(scenario), [f"duration.control_periods={periods}", *overrides])
+    inputs_from(s)  # refuse before any timing
+    out: dict[str, list[float]] = {k: [] for k in ("fused", "floor", "reference", "world", "periods")}
+    for _ in range(rounds):
+        out["fused"] += time_runs(scenario, "capf", "fused", periods, 1, every, None, overrides).ns_per_period
+        out["floor"] += time_floor(scenario, "capf", periods, 1, overrides).ns_per_period
+        r = run_reference(s, every=every)
+        out["reference"].append(r.wall_s / periods * 1e9)
+        out["world"].append(r.world_s / periods * 1e9)
+        out["periods"].append(r.periods_s / periods * 1e9)
+        if progress is not None:
+            progress()
+    return out
 
 
 _CHILD = """

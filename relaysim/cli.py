@@ -670,6 +670,12 @@ def strategies():
     show_default=True,
     help="Also time fused capf on solar-24h-summer with the energy model on and off.",
 )
+@click.option(
+    "--reference/--no-reference",
+    default=True,
+    show_default=True,
+    help="Also time fused capf against the independent reference loop (relaysim/reference.py).",
+)
 def bench(
     scenario,
     names,
@@ -685,8 +691,10 @@ def bench(
     memory_periods,
     gym_steps,
     energy,
+    reference,
 ):
-    """Time the control loop: ns per control period, event and fused mode, and the floor.
+    """Time the control loop: ns per control period, event and fused mode, the floor, and fused
+    capf against an independent reference loop of the same physics.
 
     A benchmark, not a test: results depend on the machine. Quote medians.
     """
@@ -738,6 +746,8 @@ def bench(
             f"{event.median_ns / fused.median_ns:.1f}x",
         )
     Console(width=max(out.width, 100)).print(t)  # the seven columns need more than 80
+    if reference:
+        _bench_reference(scenario, 10 * periods, repeat, every)
     if energy:
         _bench_energy(10 * periods, repeat, every)
     if full:
@@ -785,6 +795,40 @@ def _bench_gym(scenario: str, repeat: int) -> None:
         t.add_row(str(every), f"{rate:,.0f}", f"{1e6 / rate:,.1f}", f"{rate * every:,.0f}", f"{share:.0%}")
     Console(width=max(out.width, 100)).print(t)
     out.print(f"floor: {floor:,.0f} ns per period (fixed's compiled stretch, no SimPy)")
+
+
+def _bench_reference(scenario: str, periods: int, repeat: int, every: int) -> None:
+    """Fused capf and its floor against the independent reference loop (relaysim/reference.py),
+    alternating; docs/design.md, "The independent reference", says what the ratios mean."""
+    from relaysim.bench import time_reference
+    from relaysim.reference import ReferenceUnsupported
+
+    rounds = max(repeat, 5)
+    try:
+        with Progress(
+            TextColumn("reference"), BarColumn(), MofNCompleteColumn(), console=err, transient=True
+        ) as bar:
+            task = bar.add_task("", total=rounds)
+            ns = time_reference(scenario, periods, rounds, every, lambda: bar.advance(task))
+    except ReferenceUnsupported as exc:
+        out.print(f"independent reference: not timed on {scenario}: {exc}")
+        return
+    med = {k: statistics.median(v) for k, v in ns.items()}
+    t = Table(
+        title=f"independent reference: capf on {scenario}, {periods:,} periods, median of {rounds}, "
+        "alternating"
+    )
+    t.caption = "fused capf / reference: target <= 1.3x (issue 17); ratios from this one run"
+    t.add_column("")
+    t.add_column("ns per period", justify="right")
+    t.add_row("fused capf (whole run)", f"{med['fused']:,.0f}")
+    t.add_row("floor (the engine's compiled stretch)", f"{med['floor']:,.0f}")
+    t.add_row("reference, one thread", f"{med['reference']:,.0f}")
+    t.add_row("  of it positions and fading", f"{med['world']:,.0f}")
+    t.add_row("  of it the periods' arithmetic", f"{med['periods']:,.0f}")
+    t.add_row("fused capf / reference", f"{med['fused'] / med['reference']:.2f}x")
+    t.add_row("floor / reference's arithmetic", f"{med['floor'] / med['periods']:.2f}x")
+    Console(width=max(out.width, 100)).print(t)
 
 
 def _bench_energy(periods: int, repeat: int, every: int) -> None:

@@ -1,0 +1,46 @@
+"""``relaysim bench``: the independent reference's table (relaysim/reference.py)."""
+
+from __future__ import annotations
+
+import re
+
+from click.testing import CliRunner
+
+from relaysim.cli import cli
+
+
+def bench(*args):
+    base = ["bench", "--periods", "1000", "--repeat", "1", "--no-energy", *args]
+    result = CliRunner().invoke(cli, base)
+    assert result.exit_code == 0, result.output
+    return result.output
+
+
+def test_bench_reports_fused_capf_against_the_reference():
+    out = bench("--scenario", "default", "--strategies", "capf")
+    title = "independent reference: capf on default, 10,000 periods, median of 5, alternating"
+    assert title in " ".join(out.split())  # the console may wrap the title
+    ns = {}
+    for label in ("fused capf (whole run)", "reference, one thread", "of it positions and fading",
+                  "of it the periods' arithmetic", "floor (the engine's compiled stretch)"):  # fmt: skip
+        m = re.search(re.escape(label) + r"\s*│\s*([\d,]+)", out)
+        assert m, label
+        ns[label] = float(m.group(1).replace(",", ""))
+        assert ns[label] > 0
+    # Each round's total is its two parts, so each part's median is at most the total's.
+    for part in ("of it positions and fading", "of it the periods' arithmetic"):
+        assert ns[part] <= ns["reference, one thread"]
+    ratio = float(re.search(r"fused capf / reference\s*│\s*([\d.]+)x", out).group(1))
+    assert abs(ratio - ns["fused capf (whole run)"] / ns["reference, one thread"]) < 0.05
+
+
+def test_bench_says_when_the_reference_cannot_model_the_scenario():
+    out = bench("--scenario", "solar-24h-summer", "--strategies", "fixed")
+    text = " ".join(out.split())
+    assert "independent reference: not timed on solar-24h-summer" in text
+    assert "does not model the energy model" in text
+
+
+def test_no_reference():
+    out = bench("--scenario", "default", "--strategies", "fixed", "--no-reference")
+    assert "independent reference" not in out
