@@ -69,8 +69,10 @@ class RateTable:
         return np.concatenate(([0.0], self.thresholds))
 
     def mode(self, h) -> np.ndarray:
-        """Mode index for SNR values ``h`` (vectorised)."""
-        return np.searchsorted(self.thresholds, np.asarray(h, dtype=np.float64), side="right")
+        """Mode index for SNR values ``h`` (vectorised): :func:`mode_of`'s, so NaN maps to mode 0
+        (no threshold is ``<= NaN``; ``searchsorted`` alone would sort it last, the top mode)."""
+        h = np.asarray(h, dtype=np.float64)
+        return np.where(np.isnan(h), 0, np.searchsorted(self.thresholds, h, side="right"))
 
     def rate(self, h) -> np.ndarray:
         """Transmit rate in bit/s for SNR values ``h`` (vectorised; NaN maps to mode 0)."""

@@ -64,15 +64,12 @@ class Ia(ModelBasedPlanner):
         return xy[None] + vel[None] * (k + (obs.time_s - t)[None, :, None])
 
     def _surrogate(self, q: np.ndarray, nodes: np.ndarray, objective: Objective):
-        """(J, dJ/dq) for waypoints ``q`` (N, 2) and predicted nodes (N, n+1, 2)."""
-        ch = self.ctx.channel
-        rel = q[:, None, :] - nodes  # (N, n+1, 2)
-        d2 = (rel**2).sum(axis=2) + ch.dz2
-        h = ch.snr_mean(np.sqrt(d2))
+        """(J, dJ/dq) for waypoints ``q`` (N, 2) and predicted nodes (N, n+1, 2), the relay at
+        the objective's altitude (its current one)."""
+        h, dh = self.ctx.channel.mean_csi_grad(q, nodes, objective.altitude_m)  # h, dh/dq
         w = objective.weights
         objective.evals += len(q)
         value = float((w * np.log2(1.0 + h)).sum())
-        dh = -ch.path_loss_exponent * (h / d2)[..., None] * rel  # dh/dq
         grad = ((w / (math.log(2.0) * (1.0 + h)))[..., None] * dh).sum(axis=1)
         return value, grad
 

@@ -5,14 +5,16 @@ Every planner, each ``replan_every_periods`` control periods, searches candidate
 
     psi(q) = sum_i w_i C(h_i(q)) + eps * sum_i log2(1 + h_i(q))
 
-with ``h_i(q)`` the channel model's predicted CSI (``ctx.channel.mean_csi``, no fading) for the
-latest reported node positions, ``C`` the rate table (0 beyond range D) and a small continuous
-tie-breaker, because psi itself is piecewise constant. ``objective: flow`` or ``fair`` replaces
-the weighted sum by the end-to-end metric of the predicted rates (docs/model.md; unweighted; IA's
-smooth surrogate stays psi-like, its plans are scored on the objective). The search region is
-the disk the relay can reach within ``horizon_s`` at cruise speed. Between decisions the relay
-flies towards the chosen target; the engine applies the same turn-rate limit as for CAPF. Each
-decision records the number of objective evaluations and its wall time.
+with ``h_i(q)`` the channel model's predicted CSI (``ctx.channel.predict``, no fading) for the
+latest reported node positions and the relay at its current altitude (``obs.altitude_m`` with the
+energy model on; the scenario's, constant, otherwise), ``C`` the rate table (0 beyond range D)
+and a small continuous tie-breaker, because psi itself is piecewise constant. ``objective: flow``
+or ``fair`` replaces the weighted sum by the end-to-end metric of the predicted rates
+(docs/model.md; unweighted; IA's smooth surrogate stays psi-like, its plans are scored on the
+objective). The search region is the disk the relay can reach within ``horizon_s`` at cruise
+speed. Between decisions the relay flies towards the chosen target; the engine applies the same
+turn-rate limit as for CAPF. Each decision records the number of objective evaluations and its
+wall time.
 """
 
 from __future__ import annotations
@@ -79,9 +81,21 @@ def metric(rates: np.ndarray, objective: str) -> np.ndarray:
     return n * np.minimum(c0 / n, uavs.min(axis=-1))
 
 
+def prediction_altitude(ctx: StrategyContext, obs: Observation) -> float:
+    """The relay altitude a planner predicts the channel at: the relay's current one
+    (``obs.altitude_m``) when the energy model is on and the observation carries it; the
+    scenario's otherwise (the relay's constant altitude when the energy model is off)."""
+    if ctx.energy is not None:
+        z = obs.altitude_m
+        if math.isfinite(z):
+            return z
+    return ctx.channel.relay_altitude_m
+
+
 class Objective:
     """The objective at a batch of candidate positions, counting evaluations: weighted psi (the
-    default), or the unweighted end-to-end ``flow`` or ``fair``, plus the tie-breaker."""
+    default), or the unweighted end-to-end ``flow`` or ``fair``, plus the tie-breaker. The
+    channel is predicted for a relay at ``altitude_m`` (default: the scenario's altitude)."""
 
     def __init__(
         self,
@@ -90,6 +104,7 @@ class Objective:
         weights: np.ndarray,
         eps: float,
         objective: str = "psi",
+        altitude_m: float | None = None,
     ) -> None:
         self.channel = ctx.channel
         self.table = ctx.rate_table
@@ -97,12 +112,17 @@ class Objective:
         self.weights = np.asarray(weights, dtype=np.float64)
         self.eps = eps
         self.objective = objective
+        self.altitude_m = ctx.channel.relay_altitude_m if altitude_m is None else float(altitude_m)
         self.evals = 0
+
+    def predict(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(mean CSI, 3-D distance) of every link, shape (m, n+1), for relay positions ``q``
+        (m, 2) at the objective's altitude (not counted as evaluations)."""
+        return self.channel.predict(np.atleast_2d(q), self.node_xy, self.altitude_m)
 
     def __call__(self, q: np.ndarray) -> np.ndarray:
         q = np.atleast_2d(q)
-        d = self.channel.distances(q, self.node_xy)  # (m, n+1)
-        h = self.channel.snr_mean(d)
+        h, d = self.predict(q)  # (m, n+1)
         rates = self.table.rate(h) * (d <= self.channel.range_m)
         self.evals += len(q)
         value = (
@@ -154,9 +174,15 @@ class ModelBasedPlanner:
         self._target: np.ndarray | None = None
         self._last_plan = -(10**18)
 
+    def objective_for(self, obs: Observation) -> Objective:
+        """The objective a decision on ``obs`` searches: the latest reported node positions, the
+        relay at :func:`prediction_altitude`."""
+        altitude = prediction_altitude(self.ctx, obs)
+        return Objective(self.ctx, obs.node_xy, self.ctx.weights, self.eps, self.objective, altitude)
+
     def plan(self, obs: Observation) -> tuple[np.ndarray, int, float]:
         """(target, objective evaluations, objective at target) for this observation."""
-        objective = Objective(self.ctx, obs.node_xy, self.ctx.weights, self.eps, self.objective)
+        objective = self.objective_for(obs)
         center = np.array(obs.relay_xy, dtype=np.float64)
         target = np.asarray(self.search(objective, center, self.radius_m, obs), dtype=np.float64)
         evals = objective.evals

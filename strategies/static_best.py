@@ -6,7 +6,9 @@ time average, over the run, of the objective evaluated on the mean channel (no f
 
     J(q) = mean_t  M(C(h_0(q, t)), ..., C(h_n(q, t))),   M = psi | flow | fair (docs/model.md)
 
-with ``h_i`` the channel model's predicted CSI and ``C`` the rate table (0 beyond range D), and
+with ``h_i`` the channel model's predicted CSI (the relay at the scenario's start altitude: with
+the energy model on the relay's altitude is not known in advance) and ``C`` the rate table (0
+beyond range D), and
 then flies there from the scenario's start under the same kinematics as every strategy and
 orbits it like ``fixed``. The search: a coarse grid over the box that holds every node's path
 (and the start), then Nelder-Mead (scipy) from the best few grid points on J plus a small
@@ -78,9 +80,11 @@ class StaticBest(FixedCruise):
         return super().setup(ctx)
 
     def average(self, ctx: StrategyContext, q: np.ndarray, node_xy: np.ndarray) -> np.ndarray:
-        """J at candidate centres ``q`` (m, 2) over node positions ``node_xy`` (T, n+1, 2)."""
-        d = ctx.channel.distances(q[:, None, :], node_xy[None, :, :, :])  # (m, T, n+1)
-        rates = ctx.rate_table.rate(ctx.channel.snr_mean(d)) * (d <= ctx.channel.range_m)
+        """J at candidate centres ``q`` (m, 2) over node positions ``node_xy`` (T, n+1, 2), the
+        relay at the scenario's (start) altitude: an oracle of a static orbit does not plan its
+        altitude."""
+        h, d = ctx.channel.predict(q, node_xy, ctx.channel.relay_altitude_m)  # (m, T, n+1)
+        rates = ctx.rate_table.rate(h) * (d <= ctx.channel.range_m)
         return metric(rates, self.objective).mean(axis=1)
 
     def best_center(self, ctx: StrategyContext) -> tuple[tuple[float, float], float]:

@@ -52,7 +52,7 @@ class Tabu(ModelBasedPlanner):
     def _score(self, objective: Objective, q: np.ndarray) -> np.ndarray:
         f = objective(q)
         if self.require_range:
-            d = objective.channel.distances(q, objective.node_xy)
+            d = objective.predict(q)[1]
             f = np.where((d <= objective.channel.range_m).all(axis=1), f, -np.inf)
         return f
 

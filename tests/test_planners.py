@@ -168,3 +168,129 @@ def test_planners_take_an_end_to_end_objective(name):
     assert strat.decide(obs).info["objective"] >= 0
     with pytest.raises(Exception, match="objective must be one of psi, flow, fair"):
         registry.create(name, {"objective": "speed"})
+
+
+def test_the_planners_rate_prediction_maps_nan_to_mode_0_like_the_engine():
+    # The engine's mode_of counts the thresholds <= h: none for NaN, so mode 0. RateTable.rate
+    # (the planners' prediction) used to sort NaN after every threshold: the top mode.
+    from relaysim.rates import RateTable, mode_of
+
+    table = RateTable.named("table2")  # thresholds 1.8, 3.6, 7.2; rates 1, 2, 4, 6
+    h = np.array([math.nan, -1.0, 0.0, 1.8, 3.59, 3.6, 7.2, 1e9, math.inf])
+    np.testing.assert_array_equal(table.mode(h), [0, 0, 0, 1, 1, 2, 3, 3, 3])
+    np.testing.assert_array_equal(table.rate(h), [1.0, 1.0, 1.0, 2.0, 2.0, 4.0, 6.0, 6.0, 6.0])
+    assert table.rate(math.nan) == 1.0
+    assert [mode_of(x, table.table) for x in h] == list(table.mode(h))
+
+
+def altitude_setup(name, energy: bool, **params):
+    """two_node_setup's geometry (snr_ref 7.84, D 300 km, GS at 0 m, the UAV at 5 km) with or
+    without the energy model; the observation says the relay is at 15 km."""
+    s = scenario_from_dict(
+        {
+            "name": "two-energy",
+            "duration": {"control_periods": 10},
+            "rates": "table1",
+            "relay": {"start_xy_m": [80_000.0, 40_000.0], "altitude_m": 20_000.0},
+            **(
+                {
+                    "energy": {},
+                    "site": {"latitude_deg": 40.0, "longitude_deg": 0.0},
+                    "start_utc": "2026-06-21T12:00:00Z",
+                }
+                if energy
+                else {}
+            ),
+            "mission_uavs": [
+                {
+                    "id": "m1",
+                    "altitude_m": 5000,
+                    "path": {
+                        "kind": "circle",
+                        "center_xy_m": [200_000.0, 0.0],
+                        "radius_m": 1.0,
+                        "speed_mps": 1.0,
+                    },
+                }
+            ],
+        }
+    )
+    ctx = make_context(s, World(s))
+    assert (ctx.energy is not None) == energy
+    strat = registry.create(name, params)
+    strat.reset(ctx)
+    xy = np.array([[0.0, 0.0], [200_000.0, 0.0]])
+    relay = np.array([80_000.0, 40_000.0])
+    own = np.array([15_000.0, 25.0, 0.5, 0.0, 0.0, 0.0])  # ENERGY_FIELDS: altitude first
+    obs = Observation(
+        0, 0.0, relay, np.array([0.0, 1.0]), xy, np.ones(2), np.zeros(2), np.ones(2), 2.0, math.nan, own
+    )
+    return strat, obs
+
+
+# The relay at (80, 40) km: the GS (0, 0) at 0 m is 80^2 + 40^2 = 8000 km^2 away horizontally,
+# the UAV (200, 0) km at 5 km is 120^2 + 40^2 = 16000 km^2 away. h = 7.84 * 100^2 / d^2 (km):
+#   relay at 15 km: GS d^2 = 8000 + 225 = 8225 -> 9.531915; UAV 16000 + 100 = 16100 -> 4.869565
+#   relay at 20 km: GS d^2 = 8000 + 400 = 8400 -> 9.333333; UAV 16000 + 225 = 16225 -> 4.832049
+#   relay at 23 km: GS d^2 = 8000 + 529 = 8529 -> 9.192168; UAV 16000 + 324 = 16324 -> 4.802744
+AT_15_KM = [9.531915, 4.869565]
+AT_20_KM = [9.333333, 4.832049]
+AT_23_KM = [9.192168, 4.802744]
+
+
+@pytest.mark.parametrize("name", PLANNERS)
+def test_with_energy_planners_predict_at_the_relays_current_altitude(name):
+    strat, obs = altitude_setup(name, energy=True)
+    for altitude, expected in ((15_000.0, AT_15_KM), (23_000.0, AT_23_KM)):
+        own = obs.energy.copy()
+        own[0] = altitude
+        objective = strat.objective_for(obs._replace(energy=own))
+        h, _ = objective.predict(obs.relay_xy)
+        np.testing.assert_allclose(h[0], expected, rtol=1e-6)
+    # Without the energy model the relay's altitude is the scenario's: what the observation
+    # carries is not used (so energy-off runs predict exactly as before).
+    strat, obs = altitude_setup(name, energy=False)
+    np.testing.assert_allclose(strat.objective_for(obs).predict(obs.relay_xy)[0][0], AT_20_KM, rtol=1e-6)
+
+
+def test_ia_surrogate_at_the_current_altitude_and_its_gradient():
+    strat, obs = altitude_setup("ia", energy=True)
+    objective = strat.objective_for(obs)  # the relay at 15 km, weights 1
+    q = np.array([[80_000.0, 40_000.0], [120_000.0, 10_000.0]])
+    nodes = np.repeat(obs.node_xy[None], 2, axis=0)
+    value, grad = strat._surrogate(q, nodes, objective)
+    # The first waypoint by hand (AT_15_KM); the second: GS d^2 = 120^2 + 10^2 + 15^2 = 14725,
+    # h = 5.324278; UAV 80^2 + 10^2 + 10^2 = 6600, h = 11.878788.
+    expected = sum(math.log2(1 + h) for h in AT_15_KM + [5.324278, 11.878788])
+    assert value == pytest.approx(expected, rel=1e-6)
+    for axis in (0, 1):
+        e = np.zeros(2)
+        e[axis] = 1.0
+        up = strat._surrogate(q + e, nodes, objective)[0]
+        down = strat._surrogate(q - e, nodes, objective)[0]
+        # J sums both waypoints, and waypoint k moves only its own terms: d J / d q_k,axis.
+        fd = [
+            (
+                strat._surrogate(q + e * (np.arange(2) == k)[:, None], nodes, objective)[0]
+                - strat._surrogate(q - e * (np.arange(2) == k)[:, None], nodes, objective)[0]
+            )
+            / 2.0
+            for k in range(2)
+        ]
+        np.testing.assert_allclose(grad[:, axis], fd, rtol=1e-5)
+        assert (up - down) / 2.0 == pytest.approx(grad[:, axis].sum(), rel=1e-5)
+
+
+def test_a_node_beyond_the_range_limit_is_predicted_to_carry_nothing():
+    # Relay at (80, 40) km at 20 km, table1 (rates 1, 2, 3, 4), D = 300 km. A UAV at (380, 40) km
+    # at 5 km is 300.37 km away (3-D) with h = 7.84 / 3.0037^2 = 0.869 < 1.8: mode 0 within
+    # range would carry 1 bit/s, beyond it carries 0. The GS (8400 km^2, h = 9.33) is in the top mode.
+    from relaysim_strategies.planning import Objective
+
+    strat, obs = altitude_setup("rusa", energy=False)
+    far = np.array([[0.0, 0.0], [380_000.0, 40_000.0]])
+    objective = Objective(strat.ctx, far, np.ones(2), 0.0)
+    h, d = objective.predict(obs.relay_xy)
+    np.testing.assert_allclose(d[0, 1], math.sqrt(300_000.0**2 + 15_000.0**2), rtol=1e-12)
+    np.testing.assert_allclose(h[0, 1], 7.84 * 1e10 / (9e10 + 2.25e8), rtol=1e-12)
+    assert objective(obs.relay_xy)[0] == 4.0  # the GS's 4 bit/s, nothing from the UAV

@@ -13,7 +13,7 @@ import numpy as np
 
 from relaysim import energy as E
 from relaysim.atmosphere import state as air
-from relaysim.channel import link_csi
+from relaysim.channel import dz2_at, link_csi
 from relaysim.compiled import kernel
 from relaysim.engine.state import (
     AGE,
@@ -246,10 +246,9 @@ def fly(relay: np.ndarray, veh: np.ndarray, c: np.ndarray, dx: float, dy: float,
 
 @kernel
 def move_links(z: float, node_alt: np.ndarray, dz2: np.ndarray) -> None:
-    """The squared altitude differences of the links for a relay at altitude ``z``."""
-    for i in range(dz2.shape[0]):
-        d = z - node_alt[i]
-        dz2[i] = d * d
+    """The squared altitude differences of the links for a relay at altitude ``z``: the
+    channel's law, :func:`relaysim.channel.dz2_at`."""
+    dz2_at(z, node_alt, dz2)
 
 
 @kernel

@@ -298,7 +298,7 @@ class World:
         h, d = np.empty(self.n_links), np.empty(self.n_links)
         dz2 = self.dz2
         if veh[Z] != veh[Z0]:  # climbing or descending: the altitude part-way too
-            dz2 = (veh[Z0] + (veh[Z] - veh[Z0]) * frac - self.node_alt) ** 2
+            dz2 = self.channel.dz2_for(veh[Z0] + (veh[Z] - veh[Z0]) * frac)
         link_csi(
             r[X0] + (r[X] - r[X0]) * frac,
             r[Y0] + (r[Y] - r[Y0]) * frac,
