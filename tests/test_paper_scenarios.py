@@ -27,7 +27,9 @@ def test_paper_scenario_runs_end_to_end(tmp_path, scenario, strategy, links):
         cwd=tmp_path,
     )
     assert result.returncode == 0, result.stderr
-    assert f"relaysim run: {scenario} / {strategy}" in result.stdout
+    # A shortened run is another configuration: stored under the scenario's name and a hash.
+    assert f"relaysim run: {scenario}." in result.stdout and f" / {strategy} / seed" in result.stdout
+    assert f"stored as scenario '{scenario}." in result.stderr
     summary = pd.read_parquet(tmp_path / "summary")
     assert summary.periods.tolist() == [20000]
     ls = pd.read_parquet(tmp_path / "link_summary")
