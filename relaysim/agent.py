@@ -35,14 +35,16 @@ import numpy as np
 
 from relaysim import energy as E
 from relaysim.compiled import kernel
+from relaysim.layout import CmdField, OwnField
 
 #: Slots of the action kernel's ``params``.
 #: The held action as the kernel uses it (computed once per action by
 #: :meth:`Interface.set_action`): the turn's cosine and sine, the speed and climb commands.
 MAX_TURN, COS_TURN, SIN_TURN, SPEED_CMD, CLIMB_CMD, V_LO, V_HI, CLIMB_SCALE, ENERGY_ON = range(9)
-N_PARAMS = 9
+N_PARAMS = ENERGY_ON + 1
 #: Slots of the observation's ``scales``.
 S_RANGE, S_RATE, S_ENERGY, S_Z_MIN, S_Z_MAX, S_V_MAX, S_SOLAR, S_POWER = range(8)
+N_SCALES = S_POWER + 1
 AGE_SCALE_S = 10.0
 SOLAR_CONSTANT_WM2 = 1367.0
 
@@ -107,12 +109,12 @@ def observe(
     out[5 * n + 1] = heading[1]
     if scales[S_ENERGY] != 0.0:
         j = 5 * n + 2
-        out[j] = (energy[0] - scales[S_Z_MIN]) / (scales[S_Z_MAX] - scales[S_Z_MIN])
-        out[j + 1] = energy[1] / scales[S_V_MAX]
-        out[j + 2] = energy[2]
-        out[j + 3] = energy[3] / scales[S_SOLAR]
-        out[j + 4] = energy[4] / scales[S_POWER]
-        out[j + 5] = math.sin(math.radians(energy[5]))
+        out[j] = (energy[OwnField.altitude_m] - scales[S_Z_MIN]) / (scales[S_Z_MAX] - scales[S_Z_MIN])
+        out[j + 1] = energy[OwnField.speed_mps] / scales[S_V_MAX]
+        out[j + 2] = energy[OwnField.soc]
+        out[j + 3] = energy[OwnField.solar_w] / scales[S_SOLAR]
+        out[j + 4] = energy[OwnField.electrical_w] / scales[S_POWER]
+        out[j + 5] = math.sin(math.radians(energy[OwnField.sun_elevation_deg]))
     for i in range(out.shape[0]):
         v = out[i]
         out[i] = 0.0 if v != v else min(max(v, low[i]), high[i])  # (nan: not known yet)
@@ -139,7 +141,7 @@ def act(
     c, s = params[COS_TURN], params[SIN_TURN]
     hx, hy = heading[0], heading[1]
     if params[ENERGY_ON] != 0.0:
-        command[0], command[1] = params[SPEED_CMD], params[CLIMB_CMD]
+        command[CmdField.speed_mps], command[CmdField.climb_mps] = params[SPEED_CMD], params[CLIMB_CMD]
     return hx * c - hy * s, hx * s + hy * c
 
 
@@ -180,7 +182,7 @@ class Interface:
     def __init__(self, ctx, climb_scale_mps: float = 2.0) -> None:
         self.n_links = len(ctx.node_ids)
         self.energy_on = ctx.energy is not None
-        self.scales = np.zeros(8)
+        self.scales = np.zeros(N_SCALES)
         self.scales[S_RANGE] = ctx.channel.range_m
         self.scales[S_RATE] = max(float(np.max(ctx.rate_table.rates_bps)), 1e-300)
         self.params = np.zeros(N_PARAMS)

@@ -25,13 +25,16 @@ import numpy as np
 from relaysim.atmosphere import density_kgm3
 from relaysim.compiled import kernel
 from relaysim.kinematics import STANDARD_GRAVITY_MPS2 as G0
+from relaysim.layout import EnergyConst
 
-#: Slots of a run's packed energy constants (see :func:`pack`).
+#: Slots of a run's packed energy constants (see :func:`pack`): the members of
+#: ``relaysim.layout.EnergyConst`` under their names here (``energy.KA`` is ``EnergyConst.KA``;
+#: tests/test_layout.py checks that each alias is its member).
 (
     MASS, WEIGHT, KA, KB, KSTALL, V_MAX, P_MOTOR_MAX, ETA, P_LOADS, E_MAX, ETA_C, ETA_D, TAPER,
     TAPER_K, K_PANEL, Z_MIN, Z_MAX, Z_FLOOR, S0, SIN_LAT, COS_LAT, LON, DT, LAT,
-) = range(24)  # fmt: skip
-N_CONSTANTS = 24
+) = EnergyConst  # fmt: skip
+N_CONSTANTS = len(EnergyConst)
 #: Mean Earth radius (m): the relay's offset from the site in degrees of latitude and longitude.
 EARTH_RADIUS_M = 6_371_000.0
 

@@ -44,9 +44,10 @@ from relaysim.engine import processes as P
 from relaysim.engine.decision import bind_decision
 from relaysim.engine.period import run_stretch
 from relaysim.engine.run import make_context, with_run_settings
-from relaysim.engine.state import CSI_REP, CSI_TIME, HX, HY, RATES_REP, USED, X, Y, totals
+from relaysim.engine.state import totals
 from relaysim.engine.world import World
 from relaysim.errors import ScenarioError
+from relaysim.layout import LinkField, RelaySlot, Sum, VehSlot
 from relaysim.loading import (
     check_strategy_names,
     find_scenario,
@@ -121,7 +122,7 @@ class RelayEnv(gymnasium.Env):
         self.every = every
         self.climb_scale_mps = climb_scale
         self.reward_kind = reward
-        self._total = {"psi": 0, "flow": 2, "fair": 3}[reward]  # its slot in engine.state.totals
+        self._total = {"psi": Sum.achieved, "flow": Sum.flow, "fair": Sum.fair}[reward]  # in totals()
         self.energy_penalty = penalty
         self.interface = Interface(make_context(base), climb_scale)
         energy_on = self.interface.energy_on
@@ -168,7 +169,7 @@ class RelayEnv(gymnasium.Env):
             raise RuntimeError("the episode is over (terminated or truncated): call reset()")
         self.interface.set_action(action)
         before = totals(self.world.state)
-        used = self.world.veh[USED]
+        used = self.world.veh[VehSlot.USED]
         k0 = self._k
         self._pause.resume()
         self._advance()
@@ -177,7 +178,7 @@ class RelayEnv(gymnasium.Env):
         i = self._total
         reward = (after[i] - before[i]) / periods
         if self.energy_penalty and self.interface.energy_on:
-            watts = (self.world.veh[USED] - used) / (periods * self.scenario.control_period_s)
+            watts = (self.world.veh[VehSlot.USED] - used) / (periods * self.scenario.control_period_s)
             reward -= self.energy_penalty * watts / 1000.0
         terminated = self.world.lost_after is not None
         truncated = not terminated and self._k >= self._periods
@@ -193,9 +194,11 @@ class RelayEnv(gymnasium.Env):
         w = self.world
         relay = w.relay
         t_s = self._k * w.dt_us / 1e6
-        heading = math.degrees(math.atan2(relay[HY], relay[HX])) % 360.0  # as relay.start_heading_deg
+        # As relay.start_heading_deg.
+        heading = math.degrees(math.atan2(relay[RelaySlot.HY], relay[RelaySlot.HX])) % 360.0
         line = (
-            f"t {t_s:.2f} s (period {self._k}): relay at ({relay[X] / 1000:.3f}, {relay[Y] / 1000:.3f}) km, "
+            f"t {t_s:.2f} s (period {self._k}): relay at ({relay[RelaySlot.X] / 1000:.3f}, "
+            f"{relay[RelaySlot.Y] / 1000:.3f}) km, "
             f"heading {heading:.1f} deg"
         )
         if self.interface.energy_on:
@@ -243,8 +246,8 @@ class RelayEnv(gymnasium.Env):
         relay, links = w.relay, w.links
         t_s = self._k * w.dt_us / 1e6
         return self.interface.observe(
-            t_s, relay[X : Y + 1], relay[HX : HY + 1], w.node_rep, links[CSI_REP], links[CSI_TIME],
-            links[RATES_REP], w.eobs,
+            t_s, relay[RelaySlot.X : RelaySlot.Y + 1], relay[RelaySlot.HX : RelaySlot.HY + 1], w.node_rep,
+            links[LinkField.csi], links[LinkField.csi_time_s], links[LinkField.rates_bps], w.eobs,
         )  # fmt: skip
 
     def _info(self) -> dict[str, Any]:

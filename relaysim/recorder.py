@@ -44,6 +44,7 @@ from filelock import FileLock, Timeout
 from relaysim.columns import LINK_COLUMNS, TRACE_BASE
 from relaysim.errors import ResultsError
 from relaysim.identity import check_folder
+from relaysim.layout import INT_COLUMNS, TraceBase
 
 SCHEMA_VERSION = 1
 TABLES = ("trace", "links", "summary", "link_summary")
@@ -269,7 +270,7 @@ class Recorder:
             return
         self.info_keys = info_keys
         trace: dict[str, Any] = {name: np.float64 for name in self.trace_columns}
-        trace["tick"] = np.int64
+        trace.update({name: np.int64 for name in INT_COLUMNS})
         trace.update({f"info_{k}": np.float64 for k in info_keys})
         self.trace = _Columns(self._folder("trace"), trace, self.chunk_rows, self.metadata)
         if self.links_enabled:
@@ -303,7 +304,8 @@ class Recorder:
         assert self.trace is not None
         m = len(trace_rows)
         columns = {name: trace_rows[:, c] for c, name in enumerate(self.trace_columns)}
-        columns["tick"] = trace_rows[:, 0].astype(np.int64)
+        for name in INT_COLUMNS:
+            columns[name] = trace_rows[:, TraceBase[name]].astype(np.int64)
         nan = np.full(m, np.nan)
         for k in self.info_keys:
             c = len(self.trace_columns) + info_keys.index(k) if k in info_keys else None
@@ -313,7 +315,7 @@ class Recorder:
             n = len(self.node_ids)
             links = {name: link_rows[:, :, c].reshape(-1) for c, name in enumerate(LINK_COLUMNS)}
             links["tick"] = np.repeat(columns["tick"], n)
-            links["time_s"] = np.repeat(trace_rows[:, 1], n)
+            links["time_s"] = np.repeat(trace_rows[:, TraceBase.time_s], n)
             links["link"] = np.tile(np.arange(n, dtype=np.int16), m)
             self.links.append(links)
 

@@ -23,13 +23,16 @@ import numpy as np
 
 from relaysim.channel import ChannelModel
 from relaysim.energy import EnergyModel
+from relaysim.layout import OwnField
 from relaysim.rates import RateTable
 
 #: What a strategy sees of the relay's energy state, in the order of ``Observation.energy``
 #: (and of a controls kernel's ``energy`` argument). Without the energy model the altitude and
 #: speed are the scenario's and the rest is nan.
-ENERGY_FIELDS = ("altitude_m", "speed_mps", "soc", "solar_w", "electrical_w", "sun_elevation_deg")
-ALTITUDE, SPEED, SOC, SOLAR_W, ELECTRICAL_W, SUN_ELEVATION = range(6)
+#: Declared in ``relaysim.layout.OwnField`` (append-only): these six names and their offsets are
+#: published and never change.
+ENERGY_FIELDS = OwnField.names()[:6]
+ALTITUDE, SPEED, SOC, SOLAR_W, ELECTRICAL_W, SUN_ELEVATION = tuple(OwnField)[:6]
 
 
 @dataclass(frozen=True, slots=True)

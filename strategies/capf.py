@@ -11,11 +11,13 @@ per control period, footnote 2): ``delta_k >= delta_min`` (Algorithm 1, line 9; 
 from __future__ import annotations
 
 import math
+from enum import auto
 from typing import ClassVar
 
 import numpy as np
 
 from relaysim.compiled import kernel
+from relaysim.layout import Layout
 from relaysim.strategy import KernelStrategy, StrategyContext
 
 #: Codes recorded as ``info.rule``: which branch of Algorithm 1 decided.
@@ -24,8 +26,24 @@ RULE_ANGLE_TURN = 1  # delta_k >= delta_min: follow f_sum (line 10)
 RULE_ANGLE_KEEP = 2  # delta_k < delta_min: keep f_k (line 12)
 RULE_NO_FORCE = 3  # the forces cancel exactly: keep f_k (not in the paper)
 
-#: Diagnostics recorded every period, in the order capf_decide writes them.
-INFO_KEYS = ("rule", "delta_rad")
+
+class Info(Layout):
+    """Diagnostics recorded every period: slots of ``info`` from where capf_decide writes them."""
+
+    rule = auto()
+    delta_rad = auto()
+
+
+class Param(Layout):
+    """Slots of capf's ``params``: delta_min (rad), the angle rule (1: ``>=``), then the weights."""
+
+    DELTA_MIN = auto()
+    INCLUSIVE = auto()
+    W0 = auto()  # w_0 .. w_n from here on
+
+
+#: The info keys, in the order capf_decide writes them.
+INFO_KEYS = Info.names()
 
 #: CSI below this is treated as this (a zero or negative report would make the force infinite).
 H_FLOOR = 1e-12
@@ -105,13 +123,13 @@ def capf_decide(
     i0: int = 0,
 ) -> tuple[float, float]:
     """One CAPF decision: synthetic force (eq. 8) then the decision rule. The weights are
-    ``weights[w0:]``; writes the rule code and delta_k into ``info[i0]`` and ``info[i0 + 1]``
+    ``weights[w0:]``; writes the rule code and delta_k into ``info[i0:]`` (:class:`Info`)
     (offsets rather than slices: a slice per period costs reference counting in compiled code).
     Returns the direction."""
     fx, fy = synthetic_force(relay_xy[0], relay_xy[1], node_xy, csi, weights, w0)
     dx, dy, delta, rule = capf_rule(heading[0], heading[1], fx, fy, psi, prev_psi, delta_min, inclusive)
-    info[i0] = rule
-    info[i0 + 1] = delta
+    info[i0 + Info.rule] = rule
+    info[i0 + Info.delta_rad] = delta
     return dx, dy
 
 
@@ -129,9 +147,10 @@ def capf_fused(
     params: np.ndarray,
     info: np.ndarray,
 ) -> tuple[float, float]:
-    """The decision kernel (relaysim.strategy.FusedDecide): params = [delta_min, inclusive, w...]."""
+    """The decision kernel (relaysim.strategy.FusedDecide): params in :class:`Param` order."""
+    delta_min, inclusive = params[Param.DELTA_MIN], params[Param.INCLUSIVE] != 0.0
     return capf_decide(
-        relay_xy, heading, node_xy, csi, params, psi, prev_psi, params[0], params[1] != 0.0, info, 2, 0
+        relay_xy, heading, node_xy, csi, params, psi, prev_psi, delta_min, inclusive, info, Param.W0, 0
     )
 
 
@@ -163,6 +182,6 @@ class Capf(KernelStrategy):
 
     def setup(self, ctx: StrategyContext) -> np.ndarray:
         delta_min = resolve_delta_min(self.delta_min_deg, ctx)
-        return np.concatenate(
-            ([delta_min, float(self._inclusive)], np.asarray(ctx.weights, dtype=np.float64))
-        )
+        head = np.empty(Param.W0)
+        head[Param.DELTA_MIN], head[Param.INCLUSIVE] = delta_min, float(self._inclusive)
+        return np.concatenate((head, np.asarray(ctx.weights, dtype=np.float64)))

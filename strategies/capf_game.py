@@ -10,14 +10,29 @@ all weights are 1. The weights are recorded each period as ``info.w_<i>``.
 from __future__ import annotations
 
 import math
+from enum import auto
 from typing import ClassVar
 
 import numpy as np
 
 from relaysim.compiled import kernel
+from relaysim.layout import Layout
 from relaysim.strategy import KernelStrategy, StrategyContext
 
 from .capf import H_FLOOR, INFO_KEYS, capf_decide, parse_angle_rule, resolve_delta_min
+from .capf import Info as CapfInfo
+
+
+class Param(Layout):
+    """Slots of the kernel's ``params``."""
+
+    MAX_WEIGHT = auto()
+    DELTA_MIN = auto()
+    INCLUSIVE = auto()
+
+
+#: ``info``: the n weights, then CAPF's info (``capf.Info``) from ``n`` on, then I at ``n + BEST_LINK``.
+BEST_LINK = CapfInfo.end()
 
 
 @kernel
@@ -58,9 +73,9 @@ def game_decide(
     info: np.ndarray,
 ) -> tuple[float, float]:
     """Algorithm 2: eq. 14 weights into ``info[:n]`` (n links), then the CAPF decision with them
-    (``info[n], info[n+1]`` = rule, delta_k), and I in ``info[n+2]``. Returns the direction."""
+    (``info[n:]``: rule, delta_k), and I in ``info[n + BEST_LINK]``. Returns the direction."""
     n = csi.shape[0]
-    info[n + 2] = game_weights(csi, rates, max_weight, info)
+    info[n + BEST_LINK] = game_weights(csi, rates, max_weight, info)
     return capf_decide(relay_xy, heading, node_xy, csi, info, psi, prev_psi, delta_min, inclusive, info, 0, n)
 
 
@@ -78,11 +93,12 @@ def game_fused(
     params: np.ndarray,
     info: np.ndarray,
 ) -> tuple[float, float]:
-    """The decision kernel (relaysim.strategy.FusedDecide): params = [max_weight, delta_min,
-    inclusive]."""
+    """The decision kernel (relaysim.strategy.FusedDecide): params in :class:`Param` order."""
+    p = params
     return game_decide(
-        relay_xy, heading, node_xy, csi, rates, params[0], psi, prev_psi, params[1], params[2] != 0.0, info
-    )
+        relay_xy, heading, node_xy, csi, rates, p[Param.MAX_WEIGHT], psi, prev_psi, p[Param.DELTA_MIN],
+        p[Param.INCLUSIVE] != 0.0, info,
+    )  # fmt: skip
 
 
 class CapfGame(KernelStrategy):
@@ -104,7 +120,10 @@ class CapfGame(KernelStrategy):
 
     def setup(self, ctx: StrategyContext) -> np.ndarray:
         delta_min = resolve_delta_min(self.delta_min_deg, ctx)
-        return np.array([self.max_weight, delta_min, float(self._inclusive)])
+        p = np.empty(len(Param))
+        p[Param.MAX_WEIGHT], p[Param.DELTA_MIN] = self.max_weight, delta_min
+        p[Param.INCLUSIVE] = float(self._inclusive)
+        return p
 
     def keys(self, ctx: StrategyContext) -> tuple[str, ...]:
         weights = tuple(f"w_{i}" for i in range(len(ctx.node_ids)))

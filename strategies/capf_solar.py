@@ -22,6 +22,7 @@ altitude band) whatever is commanded.
 from __future__ import annotations
 
 import math
+from enum import auto
 from typing import ClassVar
 
 import numpy as np
@@ -29,17 +30,47 @@ import numpy as np
 from relaysim import energy as E
 from relaysim.atmosphere import density_kgm3
 from relaysim.compiled import kernel
+from relaysim.layout import CmdField, Layout
 from relaysim.strategy import ALTITUDE, SOC, SOLAR_W, StrategyContext
 
 from .capf import INFO_KEYS, Capf, capf_decide
+from .capf import Info as CapfInfo
+from .capf import Param as CapfParam
 
 #: Codes recorded as ``info.policy``.
 POLICY_HOLD = 0  # hold the altitude
 POLICY_CLIMB = 1  # the battery past its taper onset and a solar surplus: store it as height
 POLICY_GLIDE = 2  # the sun gives less than level flight needs: glide down (motors off)
 
-#: Slots of the policy's constants, after CAPF's parameters.
-KA, KB, KSTALL, WEIGHT, ETA, LOADS, MARGIN, SOC_FULL, Z_MIN, N_POLICY = range(10)
+
+class Param(Layout):
+    """Slots of the kernel's ``params``: CAPF's delta_min and angle rule, where the policy's
+    constants start (``j``), then the weights w_0 .. w_n, then the policy's constants."""
+
+    DELTA_MIN = auto()
+    INCLUSIVE = auto()
+    POLICY_AT = auto()
+    W0 = auto()
+
+
+class Policy(Layout):
+    """Slots of the policy's constants, from ``params[j]`` on."""
+
+    KA = auto()
+    KB = auto()
+    KSTALL = auto()
+    WEIGHT = auto()
+    ETA = auto()
+    LOADS = auto()
+    MARGIN = auto()
+    SOC_FULL = auto()
+    Z_MIN = auto()
+
+
+KA, KB, KSTALL, WEIGHT, ETA, LOADS, MARGIN, SOC_FULL, Z_MIN = Policy
+N_POLICY = len(Policy)
+#: ``info``: CAPF's (``capf.Info``), then the policy code.
+POLICY_INFO = CapfInfo.end()
 
 
 @kernel
@@ -50,16 +81,16 @@ def policy(energy: np.ndarray, c: np.ndarray, j: int, command: np.ndarray) -> in
     rho = density_kgm3(z)
     ka, kb = c[j + KA], c[j + KB]
     v = max(E.min_power_speed(ka, kb, c[j + KSTALL], rho), c[j + MARGIN] * E.stall_speed(c[j + KSTALL], rho))
-    command[0] = v
+    command[CmdField.speed_mps] = v
     level_w = E.drag_power(v, 1.0, ka, kb, rho) / c[j + ETA] + c[j + LOADS]
     surplus = energy[SOLAR_W] - level_w
     if surplus > 0.0 and energy[SOC] >= c[j + SOC_FULL]:
-        command[1] = c[j + ETA] * surplus / c[j + WEIGHT]
+        command[CmdField.climb_mps] = c[j + ETA] * surplus / c[j + WEIGHT]
         return POLICY_CLIMB
     if surplus < 0.0 and z > c[j + Z_MIN]:
-        command[1] = -math.inf  # as steep as the engine allows: the glide, motors off
+        command[CmdField.climb_mps] = -math.inf  # as steep as the engine allows: the glide, motors off
         return POLICY_GLIDE
-    command[1] = 0.0
+    command[CmdField.climb_mps] = 0.0
     return POLICY_HOLD
 
 
@@ -79,12 +110,13 @@ def capf_solar_fused(
     energy: np.ndarray,
     command: np.ndarray,
 ) -> tuple[float, float]:
-    """The controls kernel: params = [delta_min, inclusive, j, w_0..w_n, policy constants...]
-    with the policy's constants from ``params[j]`` on."""
+    """The controls kernel: params in :class:`Param` order, with the policy's constants
+    (:class:`Policy`) from ``params[j]`` on, ``j = params[Param.POLICY_AT]``."""
+    delta_min, inclusive = params[Param.DELTA_MIN], params[Param.INCLUSIVE] != 0.0
     dx, dy = capf_decide(
-        relay_xy, heading, node_xy, csi, params, psi, prev_psi, params[0], params[1] != 0.0, info, 3, 0
+        relay_xy, heading, node_xy, csi, params, psi, prev_psi, delta_min, inclusive, info, Param.W0, 0
     )
-    info[2] = policy(energy, params, int(params[2]), command)
+    info[POLICY_INFO] = policy(energy, params, int(params[Param.POLICY_AT]), command)
     return dx, dy
 
 
@@ -121,11 +153,16 @@ class CapfSolar(Capf):
             raise ValueError(
                 "capf-solar needs the energy model: give the scenario energy: {} (and site, start_utc)"
             )
-        capf = super().setup(ctx)  # [delta_min, inclusive, weights...]
+        capf = super().setup(ctx)  # capf.Param order: delta_min, inclusive, weights...
         c = ctx.energy.constants
         own = np.zeros(N_POLICY)
         own[[KA, KB, KSTALL, WEIGHT, ETA, LOADS]] = c[[E.KA, E.KB, E.KSTALL, E.WEIGHT, E.ETA, E.P_LOADS]]
         own[MARGIN], own[Z_MIN] = self.stall_margin, c[E.Z_MIN]
         own[SOC_FULL] = c[E.TAPER] if self.soc_full is None else self.soc_full
-        j = 3 + len(capf) - 2
-        return np.concatenate((capf[:2], [float(j)], capf[2:], own))
+        weights = capf[CapfParam.W0 :]
+        j = Param.W0 + len(weights)
+        head = np.empty(Param.W0)
+        head[Param.DELTA_MIN] = capf[CapfParam.DELTA_MIN]
+        head[Param.INCLUSIVE] = capf[CapfParam.INCLUSIVE]
+        head[Param.POLICY_AT] = float(j)
+        return np.concatenate((head, weights, own))

@@ -8,12 +8,31 @@ joins the orbit from anywhere (including its centre) and stays on it.
 """
 
 import math
+from enum import auto
 from typing import ClassVar
 
 import numpy as np
 
 from relaysim.compiled import kernel
+from relaysim.layout import Layout
 from relaysim.strategy import KernelStrategy, StrategyContext
+
+
+class Param(Layout):
+    """Slots of the kernel's ``params``: the orbit's centre, radius, sense (+1 anticlockwise, -1
+    clockwise) and convergence gain."""
+
+    CX = auto()
+    CY = auto()
+    RADIUS = auto()
+    SIGN = auto()
+    GAIN = auto()
+
+
+class Info(Layout):
+    """Slots of the kernel's ``info`` (the info keys, in order)."""
+
+    radial_error_m = auto()
 
 
 @kernel
@@ -53,9 +72,10 @@ def fixed_fused(
     params: np.ndarray,
     info: np.ndarray,
 ) -> tuple[float, float]:
-    """The decision kernel (relaysim.strategy.FusedDecide): params = [cx, cy, radius, sign, gain]."""
-    dx, dy, info[0] = orbit_direction(
-        relay_xy, heading, params[0], params[1], params[2], params[3], params[4]
+    """The decision kernel (relaysim.strategy.FusedDecide): params in :class:`Param` order."""
+    p = params
+    dx, dy, info[Info.radial_error_m] = orbit_direction(
+        relay_xy, heading, p[Param.CX], p[Param.CY], p[Param.RADIUS], p[Param.SIGN], p[Param.GAIN]
     )
     return dx, dy
 
@@ -65,7 +85,7 @@ class FixedCruise(KernelStrategy):
 
     name: ClassVar[str] = "fixed"
     kernel = fixed_fused
-    info_keys = ("radial_error_m",)
+    info_keys = Info.names()
 
     def __init__(
         self,
@@ -85,6 +105,7 @@ class FixedCruise(KernelStrategy):
 
     def setup(self, ctx: StrategyContext) -> np.ndarray:
         center = ctx.relay_start_xy_m if self.center_xy_m is None else self.center_xy_m
-        return np.array(
-            [float(center[0]), float(center[1]), self.radius_m, self._sign, self.convergence_gain]
-        )
+        p = np.empty(len(Param))
+        p[Param.CX], p[Param.CY] = float(center[0]), float(center[1])
+        p[Param.RADIUS], p[Param.SIGN], p[Param.GAIN] = self.radius_m, self._sign, self.convergence_gain
+        return p

@@ -387,11 +387,3 @@ def test_the_run_summary_shows_the_energy_figures(tmp_path):
                  "relay lost (below its floor)", "periods flown"):  # fmt: skip
         assert text in r.output, r.output
 
-
-def test_what_a_strategy_sees_is_the_vehicle_state_in_energy_fields_order():
-    from relaysim.engine import state
-    from relaysim.strategy import ENERGY_FIELDS
-
-    slots = (state.Z, state.V, state.SOC, state.P_SOLAR, state.P_ELEC, state.SUN_EL)
-    assert len(ENERGY_FIELDS) == len(slots)
-    assert [state.EOBS + i for i in range(len(slots))] == list(slots)

@@ -16,6 +16,7 @@ import relaysim.gym  # noqa: E402, F401 - registers relaysim/Relay-v0
 from relaysim.cli import cli  # noqa: E402
 from relaysim.engine import simulate  # noqa: E402
 from relaysim.errors import StrategyLoadError  # noqa: E402
+from relaysim.layout import OwnField  # noqa: E402
 from relaysim.loading import find_scenario, load_scenario  # noqa: E402
 from relaysim.results import load_results  # noqa: E402
 from tests import rl_policies  # noqa: E402
@@ -107,7 +108,7 @@ def test_with_energy_on_speed_and_climb_are_actions_too(tmp_path):
     assert first.climb_cmd_mps == 2.0
     assert first.speed_mps == pytest.approx(v, rel=1e-3)
     assert first.climb_mps == pytest.approx((0.85 * 0.95 * 0.97 * 1500 - drag) / w, rel=1e-3)
-    assert world.veh[0] == pytest.approx(r.summary["final_altitude_m"], rel=1e-15)
+    assert world.veh[OwnField.altitude_m] == pytest.approx(r.summary["final_altitude_m"], rel=1e-15)
     obs = env.unwrapped._observation()
     assert obs.shape == (5 * 4 + 2 + 6,)
     assert 0 < obs[-4] <= 1  # state of charge

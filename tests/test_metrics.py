@@ -7,7 +7,7 @@ import pytest
 
 from relaysim.engine import simulate
 from relaysim.engine.kernels import end_to_end
-from relaysim.engine.state import RATE_TRUE, ROWS
+from relaysim.layout import LINK_ROWS, LinkRow
 from relaysim.results import load_results
 from relaysim.scenario import scenario_from_dict
 
@@ -22,8 +22,8 @@ from relaysim.scenario import scenario_from_dict
     ],
 )
 def test_end_to_end_by_hand(rates, flow, fair):
-    links = np.zeros((ROWS, len(rates)))
-    links[RATE_TRUE] = rates
+    links = np.zeros((LINK_ROWS, len(rates)))
+    links[LinkRow.RATE_TRUE] = rates
     assert end_to_end(links) == (flow, fair)
 
 

@@ -27,7 +27,6 @@ import math
 
 import numpy as np
 
-from relaysim.columns import TRACE_BASE
 from relaysim.compiled import step
 from relaysim.energy import Z_FLOOR
 from relaysim.engine.kernels import (
@@ -41,26 +40,8 @@ from relaysim.engine.kernels import (
     record_row,
     sense_at,
 )
-from relaysim.engine.state import (
-    CMD_CLIMB,
-    CMD_SPEED,
-    CMD_TARGET,
-    CSI_REP,
-    CSI_TIME,
-    D_TRUE,
-    H_TRUE,
-    HX,
-    HY,
-    INVALID_HEADING,
-    RATES_REP,
-    RELAY_LOST,
-    T_LOST,
-    X,
-    Y,
-    Z,
-)
-
-ENERGY_OFFSET = len(TRACE_BASE)  # energy columns (when on) follow the base columns
+from relaysim.engine.state import INVALID_HEADING, RELAY_LOST
+from relaysim.layout import ENERGY_AT, CmdField, LinkField, LinkRow, OwnField, RelaySlot, VehSlot
 
 
 @step
@@ -72,7 +53,7 @@ def csi_phase(st, tick):
     links = st.links
     j = tick - st.block_start
     node_xy = st.node_block[j]
-    h, d = links[H_TRUE], links[D_TRUE]
+    h, d = links[LinkRow.H_TRUE], links[LinkRow.D_TRUE]
     sense_at(st.relay, node_xy, st.fade_block[j], st.dz2, st.chan, h, d)
     st.true_tick = tick
     r = t_us // st.csi_period_us - st.csi_first
@@ -112,7 +93,8 @@ def before_decision(st, tick):
     if st.true_tick != tick:
         j = tick - st.block_start
         links = st.links
-        sense_at(st.relay, st.node_block[j], st.fade_block[j], st.dz2, st.chan, links[H_TRUE], links[D_TRUE])
+        h, d = links[LinkRow.H_TRUE], links[LinkRow.D_TRUE]
+        sense_at(st.relay, st.node_block[j], st.fade_block[j], st.dz2, st.chan, h, d)
         st.true_tick = tick
     return st.missing == 0, st.planned, st.prev
 
@@ -137,9 +119,9 @@ def after_decision(st, tick, dx, dy, decided):
         st.achieved_sum += account(t_s, st.links, st.table, st.range_m)
         veh, c = st.veh, st.econst
         z = fly(st.relay, veh, c, dx, dy, st.max_turn_rad, t_s)
-        if veh[Z] != z:
-            move_links(veh[Z], st.node_alt, st.dz2)
-            lost = veh[Z] < c[Z_FLOOR]
+        if veh[OwnField.altitude_m] != z:
+            move_links(veh[OwnField.altitude_m], st.node_alt, st.dz2)
+            lost = veh[OwnField.altitude_m] < c[Z_FLOOR]
     else:
         st.achieved_sum += advance(
             st.relay, dx, dy, st.max_turn_rad, st.step_m, t_s, st.links, st.table, st.range_m
@@ -154,11 +136,11 @@ def after_decision(st, tick, dx, dy, decided):
         row = st.trace_out[r]
         record_row(tick, t_s, st.relay, st.links, psi, flow, fair, row, st.links_out[r])
         if st.energy_on:
-            record_energy(st.veh, row, ENERGY_OFFSET)
+            record_energy(st.veh, row, ENERGY_AT)
         record_info(st, row)
         st.rows = r + 1
     if lost:
-        st.veh[T_LOST] = t_s + st.dt_us / 1e6
+        st.veh[VehSlot.T_LOST] = t_s + st.dt_us / 1e6
         st.status = RELAY_LOST
     return st.status
 
@@ -188,16 +170,16 @@ def expose(st):
     """Copy what a Python strategy may see into its observation arrays (element loops: cheap,
     and the strategy can write into them without touching the state)."""
     relay, links = st.relay, st.links
-    st.obs_xy[0], st.obs_xy[1] = relay[X], relay[Y]
-    st.obs_heading[0], st.obs_heading[1] = relay[HX], relay[HY]
+    st.obs_xy[0], st.obs_xy[1] = relay[RelaySlot.X], relay[RelaySlot.Y]
+    st.obs_heading[0], st.obs_heading[1] = relay[RelaySlot.HX], relay[RelaySlot.HY]
     node, obs_node = st.node_rep, st.obs_node
     csi, when, rates = st.obs_csi, st.obs_time, st.obs_rates
     for i in range(csi.shape[0]):
         obs_node[i, 0] = node[i, 0]
         obs_node[i, 1] = node[i, 1]
-        csi[i] = links[CSI_REP, i]
-        when[i] = links[CSI_TIME, i]
-        rates[i] = links[RATES_REP, i]
+        csi[i] = links[LinkField.csi, i]
+        when[i] = links[LinkField.csi_time_s, i]
+        rates[i] = links[LinkField.rates_bps, i]
     eobs, obs_energy = st.eobs, st.obs_energy
     for i in range(eobs.shape[0]):
         obs_energy[i] = eobs[i]
@@ -225,7 +207,7 @@ def post_pre(st, tick, dx, dy, decided, then, speed, climb, target):
     (``then``) the next period's first steps: one compiled call per period in event mode.
     Returns (status, ready, psi, prev) for the next period."""
     cmd = st.command
-    cmd[CMD_SPEED], cmd[CMD_CLIMB], cmd[CMD_TARGET] = speed, climb, target
+    cmd[CmdField.speed_mps], cmd[CmdField.climb_mps], cmd[CmdField.target_altitude_m] = speed, climb, target
     status = after_decision(st, tick, dx, dy, decided)
     if status != 0 or then == NEXT_NONE:
         return status, False, 0.0, 0.0
@@ -246,8 +228,9 @@ def run_stretch(st, k, k_end, skip_csi, csi_at_end):
     early after a period whose decision was invalid. Returns the first period not run."""
     relay, links = st.relay, st.links
     # Views made once: making them every period costs reference counting in compiled code.
-    relay_xy, heading = relay[X : Y + 1], relay[HX : HY + 1]
-    csi_rep, csi_time, rates_rep = links[CSI_REP], links[CSI_TIME], links[RATES_REP]
+    relay_xy, heading = relay[RelaySlot.X : RelaySlot.Y + 1], relay[RelaySlot.HX : RelaySlot.HY + 1]
+    csi_rep, csi_time = links[LinkField.csi], links[LinkField.csi_time_s]
+    rates_rep = links[LinkField.rates_bps]
     node_rep, params, info, decide = st.node_rep, st.params, st.info, st.decide
     controls, eobs, cmd, decide_x = (
         st.controls,
@@ -266,7 +249,7 @@ def run_stretch(st, k, k_end, skip_csi, csi_at_end):
         dx = dy = 0.0
         if ready:
             if controls:
-                cmd[CMD_SPEED] = cmd[CMD_CLIMB] = cmd[CMD_TARGET] = np.nan
+                cmd[CmdField.speed_mps] = cmd[CmdField.climb_mps] = cmd[CmdField.target_altitude_m] = np.nan
                 dx, dy = decide_x(tick * dt_us / 1e6, relay_xy, heading, node_rep, csi_rep, csi_time,
                                   rates_rep, psi, prev, params, info, eobs, cmd)  # fmt: skip
             else:

@@ -45,6 +45,7 @@ from relaysim.engine.state import (
 )
 from relaysim.engine.world import BLOCK_PERIODS, World
 from relaysim.errors import PLUGIN_ERRORS, StrategyRuntimeError
+from relaysim.layout import CmdField, Stretch
 from relaysim.strategy import Decision, InfoBuffer, Observation, info_number
 
 MOTION, CSI, DELIVERY, CONTROL = 1, 2, 3, 4
@@ -326,7 +327,7 @@ def control(
 
     def first_decision(new_keys: tuple[str, ...]) -> None:
         """Event mode: the keys are known now (the stretch's rows so far are held first)."""
-        flush(stretch_result(st)[0])
+        flush(stretch_result(st)[Stretch.rows])
         start_columns(new_keys)
         world.info = np.full(len(new_keys), np.nan)
         world.trace_out, world.links_out = world.trace_buffers(len(new_keys))
@@ -365,7 +366,7 @@ def control(
             try:
                 k_stop = runner(st, k, k_end, skip_csi, csi_at_end)
             except BaseException:
-                flush(stretch_result(st)[0])  # keep what was recorded before the failure
+                flush(stretch_result(st)[Stretch.rows])  # keep what was recorded before the failure
                 raise
             rows, measured, status, fail_dx, fail_dy, decided = stretch_result(st)
             if keys is None and known is not None and (decided or status == INVALID_HEADING):
@@ -396,7 +397,7 @@ def _commands(speed, climb, target) -> tuple[float, float, float]:
     kernel's command (None or nan: hold; +-inf: as far as the limits allow), or TypeError saying
     what is wrong."""
     out = []
-    for name, value in (("speed_mps", speed), ("climb_mps", climb), ("target_altitude_m", target)):
+    for name, value in zip(CmdField.names(), (speed, climb, target), strict=True):
         if value is None:
             out.append(math.nan)
             continue
@@ -406,7 +407,7 @@ def _commands(speed, climb, target) -> tuple[float, float, float]:
             out.append(float(value))
         except OverflowError:
             raise TypeError(f"Decision.{name} = {value!r:.60} is too large for a float") from None
-    return out[0], out[1], out[2]
+    return out[CmdField.speed_mps], out[CmdField.climb_mps], out[CmdField.target_altitude_m]
 
 
 def _direction(decision) -> tuple[float, float]:

@@ -15,26 +15,12 @@ import numpy as np
 import simpy
 
 from relaysim import __version__, energy, identity, registry
-from relaysim.columns import TRACE_BASE, TRACE_ENERGY
 from relaysim.compiled import bind
 from relaysim.energy import EnergyModel
 from relaysim.engine import processes as P
 from relaysim.engine.decision import bind_decision
 from relaysim.engine.period import run_stretch
-from relaysim.engine.state import (
-    CURTAILED,
-    E_MIN,
-    HARVEST,
-    RATE_SUM,
-    T_EMPTY,
-    T_LOST,
-    UNSERVED,
-    USED,
-    E,
-    Z,
-    set_recording,
-    totals,
-)
+from relaysim.engine.state import set_recording, totals
 from relaysim.engine.world import (
     BLOCK_PERIODS,
     STREAM_STRATEGY,
@@ -51,6 +37,7 @@ from relaysim.errors import (
     StrategyNotFoundError,
     StrategyRuntimeError,
 )
+from relaysim.layout import LinkRow, OwnField, VehSlot, trace_columns
 from relaysim.loading import scenario_from_dict
 from relaysim.recorder import Recorder
 from relaysim.scenario import Scenario
@@ -240,7 +227,7 @@ def simulate_with(
         resolved_scenario=s.resolved(),
         chunk_rows=s.record.chunk_rows,
         links=s.record.links,
-        trace_columns=TRACE_BASE + (TRACE_ENERGY if s.energy is not None else ()),
+        trace_columns=trace_columns(s.energy is not None),
     )
     rec.open()
     started = time.perf_counter()
@@ -265,7 +252,7 @@ def simulate_with(
     periods = s.duration.control_periods
     achieved_sum, planned_sum, flow_sum, fair_sum = totals(world.state)
     mean = achieved_sum / periods
-    link_mean = world.links[RATE_SUM] / periods
+    link_mean = world.links[LinkRow.RATE_SUM] / periods
     summary = {
         "periods": flown,
         "duration_s": periods * s.control_period_s,
@@ -316,23 +303,23 @@ def energy_summary(world: World) -> dict[str, float | bool]:
     v, c = world.veh, world.econst
     e_max = c[energy.E_MAX]
     initial = en.battery.initial_soc
-    final = v[E] / e_max
-    empty_s = float(v[T_EMPTY])
+    final = v[VehSlot.E] / e_max
+    empty_s = float(v[VehSlot.T_EMPTY])
     return {
-        "energy_harvested_wh": v[HARVEST] / 3600.0,
-        "energy_used_wh": v[USED] / 3600.0,
-        "energy_curtailed_wh": v[CURTAILED] / 3600.0,
-        "energy_unserved_wh": v[UNSERVED] / 3600.0,
+        "energy_harvested_wh": v[VehSlot.HARVEST] / 3600.0,
+        "energy_used_wh": v[VehSlot.USED] / 3600.0,
+        "energy_curtailed_wh": v[VehSlot.CURTAILED] / 3600.0,
+        "energy_unserved_wh": v[VehSlot.UNSERVED] / 3600.0,
         "soc_initial": initial,
-        "soc_min": v[E_MIN] / e_max,
+        "soc_min": v[VehSlot.E_MIN] / e_max,
         "soc_final": final,
         # Energy-neutral: the battery never emptied, the relay was not lost and it ends with at
         # least the charge it started with.
         "energy_neutral": bool(math.isnan(empty_s) and world.lost_after is None and final >= initial),
         "battery_empty_s": empty_s,
         "relay_lost": world.lost_after is not None,
-        "relay_lost_s": float(v[T_LOST]),
-        "final_altitude_m": float(v[Z]),
+        "relay_lost_s": float(v[VehSlot.T_LOST]),
+        "final_altitude_m": float(v[OwnField.altitude_m]),
     }
 
 

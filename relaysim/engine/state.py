@@ -7,8 +7,9 @@ the same numpy arrays (``World``), so it reads relay position, links and reports
 Scalars change only in compiled code; Python reads them through :func:`totals` and
 :func:`stretch_result` and sets them through the ``set_*`` functions here.
 
-Per-link quantities are rows of ``links`` (shape ``(ROWS, n+1)``), named below; the relay's
-position and heading are slots of ``relay``.
+Per-link quantities are rows of ``links`` (shape ``(LINK_ROWS, n+1)``), the relay's position and
+heading slots of ``relay``, its energy state and commands slots of ``veh``: every layout is
+declared by name in :mod:`relaysim.layout`.
 """
 
 from __future__ import annotations
@@ -18,32 +19,8 @@ from numba import types
 from numba.experimental import structref
 
 from relaysim.compiled import step
+from relaysim.layout import VEH_CMD, VEH_SLOTS, FloatConst, IntConst
 
-#: Rows of ``links``: true CSI, true 3-D distance, achieved rate and its running sum, reported
-#: CSI, when it was measured, its age, the rate chosen from it, its mode, reported distance.
-H_TRUE, D_TRUE, RATE_TRUE, RATE_SUM, CSI_REP, CSI_TIME, AGE, RATES_REP, MODE, D_REP = range(10)
-ROWS = 10
-#: Slots of ``relay``: position, unit heading, and the position the latest period started from.
-X, Y, HX, HY, X0, Y0 = range(6)
-RELAY_SLOTS = 6
-#: Slots of ``veh``, the solar-powered relay's state (energy on; docs/model.md, "Energy"). First,
-#: in the order of ``relaysim.strategy.ENERGY_FIELDS`` (so that ``eobs``, what a strategy sees,
-#: is a view of them, not a copy): altitude, airspeed, state of charge, solar and electrical
-#: power of the latest period, sun elevation. Then the altitude at the start of the latest
-#: period, climb rate and bank (its tangent) flown in it, battery energy (J), the commands it was
-#: given (effective: held values when none), the air at the altitude the cache was filled for,
-#: the sun (updated once a second), and the run's sums and events.
-(
-    Z, V, SOC, P_SOLAR, P_ELEC, SUN_EL, Z0, VZ, BANK, E, V_CMD, VZ_CMD, RHO, RHO_Z, PRESSURE, SUN_T,
-    SUN_E, SUN_N, SUN_U, G_BEAM, HARVEST, USED, CURTAILED, UNSERVED, E_MIN, T_EMPTY, T_LOST,
-    V_STALL,
-) = range(28)  # fmt: skip
-#: Slots of ``command``: what the strategy asked for this period (nan: hold).
-CMD_SPEED, CMD_CLIMB, CMD_TARGET = range(3)
-#: ``eobs`` and ``command`` are views of ``veh`` at these offsets: the flight step reaches all
-#: three through one array (each array field read in compiled code costs reference counting).
-EOBS, CMD = 0, 28
-VEH_SLOTS = 31
 #: ``status`` after a stretch: every period ran, the decision of the last one was invalid, or
 #: the relay fell below its floor altitude in the last one (the run ends, results kept).
 OK, INVALID_HEADING, RELAY_LOST = 0, 1, 2
@@ -76,12 +53,12 @@ FIELDS = (
     ("info_offset", i8),  # trace column of the first info value
     ("node_alt", _v),  # altitude of each node (dz2 follows the relay's altitude)
     ("econst", _v),  # energy constants (relaysim.energy.pack)
-    ("veh", _v),  # VEH_SLOTS
-    ("command", _v),  # veh[CMD:]: this period's speed / climb / target commands (nan: hold)
-    ("eobs", _v),  # veh[EOBS:]: what a strategy sees of it (relaysim.strategy.ENERGY_FIELDS)
+    ("veh", _v),  # VEH_SLOTS: OwnField, then VehSlot, then CmdField (relaysim.layout)
+    ("command", _v),  # veh[VEH_CMD:]: this period's speed / climb / target commands (nan: hold)
+    ("eobs", _v),  # veh[:N_OWN]: what a strategy sees of it (relaysim.layout.OwnField)
     # The relay and the links.
-    ("relay", _v),  # RELAY_SLOTS
-    ("links", _m),  # ROWS x (n+1)
+    ("relay", _v),  # RelaySlot
+    ("links", _m),  # LINK_ROWS x (n+1): LinkField, then LinkRow
     ("node_rep", _m),  # (n+1, 2) node positions as last reported
     ("csi_buf", _v),  # scratch: the CSI being reported
     # The current block of control periods (filled by the motion process).
@@ -153,13 +130,16 @@ def _new_state(
     recv_block, node_alt, econst, veh, eobs, decide_x,
 ):  # fmt: skip
     st = structref.new(RUN_STATE)
-    st.dt_us, st.csi_period_us, st.latency_us, st.every = ints[0], ints[1], ints[2], ints[3]
-    st.energy_on, st.controls, st.info_offset = ints[4] != 0, ints[5] != 0, ints[6]
+    st.dt_us, st.csi_period_us = ints[IntConst.DT_US], ints[IntConst.CSI_PERIOD_US]
+    st.latency_us, st.every = ints[IntConst.LATENCY_US], ints[IntConst.EVERY]
+    st.energy_on, st.controls = ints[IntConst.ENERGY_ON] != 0, ints[IntConst.CONTROLS] != 0
+    st.info_offset = ints[IntConst.INFO_AT]
     st.node_alt, st.econst, st.veh, st.eobs = node_alt, econst, veh, eobs
-    st.command = veh[CMD : CMD + 3]
+    st.command = veh[VEH_CMD:VEH_SLOTS]
     st.obs_energy = eobs.copy()
     st.decide_x = decide_x
-    st.max_turn_rad, st.step_m, st.range_m = floats[0], floats[1], floats[2]
+    st.max_turn_rad, st.step_m = floats[FloatConst.MAX_TURN], floats[FloatConst.STEP_M]
+    st.range_m = floats[FloatConst.RANGE_M]
     st.dz2, st.chan, st.table = dz2, chan, table
     st.relay, st.links, st.node_rep = relay, links, node_rep
     st.csi_buf = np.empty(dz2.shape[0])
@@ -204,8 +184,8 @@ def new_state(
     eobs: np.ndarray,
     decide_x,
 ) -> RunState:
-    """A run's state: ``ints`` = [dt_us, csi_period_us, latency_us, every, energy_on,
-    controls, info_offset], ``floats`` = [max_turn_rad, step_m, range_m]; ``measured`` =
+    """A run's state: ``ints`` in :class:`~relaysim.layout.IntConst` order, ``floats`` in
+    :class:`~relaysim.layout.FloatConst` order; ``measured`` =
     buffers (tick, csi, distance, position, received) for reports awaiting a delayed delivery.
     The block is empty until :func:`set_block`."""
     n = dz2.shape[0]
@@ -259,7 +239,7 @@ def reset_stretch(st):
 @step
 def stretch_result(st):
     """(rows recorded, reports measured for later delivery, status, failed dx, failed dy,
-    whether the strategy has decided at least once)."""
+    whether the strategy has decided at least once): :class:`~relaysim.layout.Stretch` order."""
     return st.rows, st.measured, st.status, st.fail_dx, st.fail_dy, st.decided
 
 
@@ -272,5 +252,6 @@ def observation_arrays(st):
 
 @step
 def totals(st):
-    """Sums over the periods run: (achieved psi, planned psi, flow, fair)."""
+    """Sums over the periods run: (achieved psi, planned psi, flow, fair), :class:`~relaysim.layout.Sum`
+    order."""
     return st.achieved_sum, st.planned_sum, st.flow_sum, st.fair_sum

@@ -15,44 +15,24 @@ import numpy as np
 
 from relaysim import energy, mobility
 from relaysim.channel import ChannelModel, FadingStream, link_csi
-from relaysim.columns import LINK_COLUMNS, TRACE_BASE, TRACE_ENERGY
 from relaysim.engine.decision import held_controls, held_heading
-from relaysim.engine.state import (
-    AGE,
-    BANK,
-    CSI_REP,
-    CSI_TIME,
-    CURTAILED,
-    E_MIN,
-    EOBS,
-    HARVEST,
-    MODE,
-    P_ELEC,
-    P_SOLAR,
-    RHO_Z,
-    ROWS,
-    SOC,
-    SUN_EL,
-    SUN_T,
-    T_EMPTY,
-    T_LOST,
-    UNSERVED,
-    USED,
+from relaysim.engine.state import new_state, set_block
+from relaysim.layout import (
+    LINK_NAN_ROWS,
+    LINK_ROWS,
+    N_OWN,
+    NO_MODE,
     VEH_SLOTS,
-    VZ,
-    X0,
-    Y0,
-    Z0,
-    E,
-    V,
-    X,
-    Y,
-    Z,
-    new_state,
-    set_block,
+    FloatConst,
+    IntConst,
+    LinkColumn,
+    LinkRow,
+    OwnField,
+    RelaySlot,
+    VehSlot,
+    trace_columns,
 )
 from relaysim.scenario import Scenario
-from relaysim.strategy import ENERGY_FIELDS
 from relaysim.sun import sun_vector
 
 #: SeedSequence spawn keys: one independent stream per component and link (never reordered).
@@ -97,7 +77,19 @@ def energy_constants(s: Scenario) -> np.ndarray:
     """The packed energy constants of a run (``relaysim.energy.pack``), with the sun's clock."""
     from relaysim.sun import year_seconds
 
-    return energy.pack(s, year_seconds(s.start_datetime)[1])
+    _, seconds = year_seconds(s.start_datetime)
+    return energy.pack(s, seconds)
+
+
+def constants(layout, dtype, **values) -> np.ndarray:
+    """An array of ``layout``'s slots (``relaysim.layout``) from ``values`` by name: every slot
+    given, none unknown."""
+    if set(values) != set(layout.names()):
+        raise ValueError(f"{layout.__name__}: got {sorted(values)}, want {sorted(layout.names())}")
+    out = np.empty(len(layout), dtype=dtype)
+    for name, value in values.items():
+        out[layout[name]] = value
+    return out
 
 
 class Block(NamedTuple):
@@ -156,13 +148,15 @@ class World:
         self.block = Block(
             0, 0, 0, np.zeros((0, n, 2)), np.zeros((0, n)), np.ones((0, n)), np.ones((0, n), bool)
         )
-        # The relay and the links, shared with the compiled state (slot and row names: state.py).
+        # The relay and the links, shared with the compiled state (slot and row names: layout.py).
         heading = math.radians(s.relay.start_heading_deg)
         x, y = map(float, s.relay.start_xy_m)
-        self.relay = np.array([x, y, math.cos(heading), math.sin(heading), x, y])
-        self.links = np.zeros((ROWS, n))
-        self.links[[CSI_REP, CSI_TIME, AGE], :] = np.nan
-        self.links[MODE] = -1
+        self.relay = np.zeros(len(RelaySlot))
+        r = RelaySlot
+        self.relay[[r.X, r.Y, r.HX, r.HY, r.X0, r.Y0]] = x, y, math.cos(heading), math.sin(heading), x, y
+        self.links = np.zeros((LINK_ROWS, n))
+        self.links[list(LINK_NAN_ROWS), :] = np.nan
+        self.links[LinkRow.MODE] = NO_MODE
         self.node_rep = np.zeros((n, 2))
         self.table = np.ascontiguousarray(s.rate_table.table)
         self.rows_capacity = rows_capacity
@@ -180,47 +174,50 @@ class World:
         turn = s.relay.max_turn_rate_rad_s
         # The relay's altitude and energy (docs/model.md, "Energy"); dz2 follows its altitude.
         self.energy_on = s.energy is not None
-        self.trace_columns = TRACE_BASE + (TRACE_ENERGY if self.energy_on else ())
+        self.trace_columns = trace_columns(self.energy_on)
         self.node_alt = np.ascontiguousarray(self.channel.node_altitudes_m, dtype=np.float64)
         self.dz2 = self.channel.dz2
         self.veh = np.full(VEH_SLOTS, np.nan)
-        self.veh[[Z, Z0, V, VZ, BANK]] = s.relay.altitude_m, s.relay.altitude_m, s.relay.speed_mps, 0.0, 0.0
-        self.eobs = self.veh[EOBS : EOBS + len(ENERGY_FIELDS)]  # altitude and speed: set just above
+        z0, v0 = s.relay.altitude_m, s.relay.speed_mps
+        self.veh[[OwnField.altitude_m, VehSlot.Z0, OwnField.speed_mps]] = z0, z0, v0
+        self.veh[[VehSlot.VZ, VehSlot.BANK]] = 0.0
+        self.eobs = self.veh[:N_OWN]  # altitude and speed: set just above
         self.econst = np.zeros(0)
         if s.energy is not None:
             self.econst = energy_constants(s)
             e0 = s.energy.battery.initial_soc * self.econst[energy.E_MAX]
-            self.veh[[E, E_MIN, SOC]] = e0, e0, s.energy.battery.initial_soc
-            self.veh[[T_EMPTY, T_LOST, RHO_Z, SUN_T]] = np.nan
-            self.veh[[HARVEST, USED, CURTAILED, UNSERVED]] = 0.0
+            self.veh[[VehSlot.E, VehSlot.E_MIN, OwnField.soc]] = e0, e0, s.energy.battery.initial_soc
+            self.veh[[VehSlot.T_EMPTY, VehSlot.T_LOST, VehSlot.RHO_Z, VehSlot.SUN_T]] = np.nan
+            self.veh[[VehSlot.HARVEST, VehSlot.USED, VehSlot.CURTAILED, VehSlot.UNSERVED]] = 0.0
             # Before the first period: no power yet, the sun where it is at t = 0.
             c = self.econst
-            up = sun_vector(c[energy.S0], *energy.where(self.relay[X], self.relay[Y], c))[2]
-            self.veh[[P_SOLAR, P_ELEC]] = 0.0
-            self.veh[SUN_EL] = math.degrees(math.asin(min(1.0, max(-1.0, up))))
+            where = energy.where(self.relay[RelaySlot.X], self.relay[RelaySlot.Y], c)
+            _, _, up = sun_vector(c[energy.S0], *where)
+            self.veh[[OwnField.solar_w, OwnField.electrical_w]] = 0.0
+            self.veh[OwnField.sun_elevation_deg] = math.degrees(math.asin(min(1.0, max(-1.0, up))))
         self.info = np.full(info_size, np.nan)
         self.trace_out, self.links_out = self.trace_buffers(info_size)
         decide = held_heading() if decide is None else decide
         controls = decide.controls
         self.state = new_state(
-            ints=np.array(
-                [
-                    self.dt_us,
-                    self.csi_period_us,
-                    self.latency_us,
-                    s.record.every_periods,
-                    int(self.energy_on),
-                    int(controls),
-                    len(self.trace_columns),
-                ]
+            ints=constants(
+                IntConst,
+                np.int64,
+                DT_US=self.dt_us,
+                CSI_PERIOD_US=self.csi_period_us,
+                LATENCY_US=self.latency_us,
+                EVERY=s.record.every_periods,
+                ENERGY_ON=int(self.energy_on),
+                CONTROLS=int(controls),
+                INFO_AT=len(self.trace_columns),
             ),
-            floats=np.array(
-                [
-                    math.inf if turn is None else turn * self.dt_s,
-                    s.relay.speed_mps * self.dt_s,
-                    s.channel.range_m,
-                ]
-            ),  # fmt: skip
+            floats=constants(
+                FloatConst,
+                np.float64,
+                MAX_TURN=math.inf if turn is None else turn * self.dt_s,
+                STEP_M=s.relay.speed_mps * self.dt_s,
+                RANGE_M=s.channel.range_m,
+            ),
             dz2=self.dz2,
             chan=self.channel.params,
             table=self.table,
@@ -245,7 +242,7 @@ class World:
         cap = self.rows_capacity
         return (
             np.empty((cap, len(self.trace_columns) + info_size)),
-            np.empty((cap, self.n_links, len(LINK_COLUMNS))),
+            np.empty((cap, self.n_links, len(LinkColumn))),
         )
 
     @property
@@ -297,11 +294,12 @@ class World:
         r, veh = self.relay, self.veh
         h, d = np.empty(self.n_links), np.empty(self.n_links)
         dz2 = self.dz2
-        if veh[Z] != veh[Z0]:  # climbing or descending: the altitude part-way too
-            dz2 = self.channel.dz2_for(veh[Z0] + (veh[Z] - veh[Z0]) * frac)
+        if veh[OwnField.altitude_m] != veh[VehSlot.Z0]:  # climbing or descending: the altitude part-way too
+            z = veh[VehSlot.Z0] + (veh[OwnField.altitude_m] - veh[VehSlot.Z0]) * frac
+            dz2 = self.channel.dz2_for(z)
         link_csi(
-            r[X0] + (r[X] - r[X0]) * frac,
-            r[Y0] + (r[Y] - r[Y0]) * frac,
+            r[RelaySlot.X0] + (r[RelaySlot.X] - r[RelaySlot.X0]) * frac,
+            r[RelaySlot.Y0] + (r[RelaySlot.Y] - r[RelaySlot.Y0]) * frac,
             xy,
             dz2,
             self.block.fade[tick - self.block.start],

@@ -1,0 +1,296 @@
+"""Every positional layout of the engine, declared once, by name.
+
+The engine keeps its state in flat float arrays (numba compiles loops over them into plain
+loads and stores): the rows of the per-link array, the slots of the relay and of the vehicle,
+the columns of a recorded trace row, the packed energy constants. Each such layout is an
+:class:`Layout` here (an ``IntEnum`` numbered from 0 in declaration order); code reads and
+writes ``links[LinkRow.H_TRUE, i]`` or ``row[at + TraceEnergy.soc]``, never a digit, and
+every size and offset is derived from the declarations (``Layout.end()``, a block that starts
+where an earlier one ends). numba folds an ``IntEnum`` member read from a module global to a
+constant, so the compiled code is the same as with literal indices (docs/design.md, "Layouts
+declared by name").
+
+Two kinds of layout:
+
+* **public** ones, whose names users see (trace and link columns, what a strategy sees of its
+  own vehicle, its commands): lowercase names, the published names themselves. They are
+  *append-only*: a new field goes at the end, so a name keeps its offset and a kernel compiled
+  against an earlier list still reads the right slot. tests/test_layout.py freezes each one's
+  first names.
+* **private** ones (the engine's own slots and rows): uppercase names, free to change.
+"""
+
+from __future__ import annotations
+
+from enum import IntEnum, auto
+
+
+class Layout(IntEnum):
+    """A positional layout: members are numbered 0, 1, ... in declaration order, or on from an
+    explicit first value (a block placed after another one ends)."""
+
+    @staticmethod
+    def _generate_next_value_(name, start, count, last_values):
+        return last_values[-1] + 1 if last_values else 0
+
+    @classmethod
+    def names(cls) -> tuple[str, ...]:
+        """The member names, in offset order."""
+        return tuple(m.name for m in cls)
+
+    @classmethod
+    def end(cls) -> int:
+        """The first offset after this layout (where a block that follows it starts)."""
+        return int(max(cls)) + 1
+
+
+# The relay's own state --------------------------------------------------------------------
+
+
+class OwnField(Layout):
+    """Public: what a strategy sees of its own relay (``Observation.energy``, a controls
+    kernel's ``energy``), the first slots of ``veh`` (so what a strategy sees is a view, not a
+    copy). Without the energy model the altitude and speed are the scenario's, the rest nan."""
+
+    altitude_m = auto()
+    speed_mps = auto()
+    soc = auto()  # battery state of charge in [0, 1]
+    solar_w = auto()  # solar power of the latest period
+    electrical_w = auto()  # electrical power drawn in the latest period
+    sun_elevation_deg = auto()
+
+
+class VehSlot(Layout):
+    """Private: the rest of ``veh``, the solar-powered relay's state (docs/model.md, "Energy"),
+    after :class:`OwnField`: the altitude at the start of the latest period, climb rate and bank
+    (its tangent) flown in it, battery energy (J), the commands it was given (effective: held
+    values when none), the air at the altitude the cache was filled for, the sun (updated once
+    a second), and the run's sums and events."""
+
+    Z0 = OwnField.end()
+    VZ = auto()
+    BANK = auto()
+    E = auto()
+    V_CMD = auto()
+    VZ_CMD = auto()
+    RHO = auto()
+    RHO_Z = auto()
+    PRESSURE = auto()
+    SUN_T = auto()
+    SUN_E = auto()
+    SUN_N = auto()
+    SUN_U = auto()
+    G_BEAM = auto()
+    HARVEST = auto()
+    USED = auto()
+    CURTAILED = auto()
+    UNSERVED = auto()
+    E_MIN = auto()
+    T_EMPTY = auto()
+    T_LOST = auto()
+    V_STALL = auto()
+
+
+class CmdField(Layout):
+    """Public: slots of ``command``, what the strategy asks for this period (nan: hold)."""
+
+    speed_mps = auto()
+    climb_mps = auto()
+    target_altitude_m = auto()
+
+
+#: ``veh`` holds the commands after its own slots: the flight step reaches all of them through
+#: one array (each array field read in compiled code costs reference counting).
+VEH_CMD = VehSlot.end()
+VEH_SLOTS = VEH_CMD + len(CmdField)
+N_OWN = OwnField.end()
+
+
+class RelaySlot(Layout):
+    """Private: slots of ``relay``: position, unit heading, and the position the latest period
+    started from."""
+
+    X = auto()
+    Y = auto()
+    HX = auto()
+    HY = auto()
+    X0 = auto()
+    Y0 = auto()
+
+
+# Per-link rows ----------------------------------------------------------------------------
+
+
+class LinkField(Layout):
+    """Public: the per-link rows a strategy sees (as ``Observation.csi``, ``csi_time_s`` and
+    ``rates_bps``): the reported CSI, when it was measured, the rate chosen from it. The first
+    rows of ``links``."""
+
+    csi = auto()
+    csi_time_s = auto()
+    rates_bps = auto()
+
+
+class LinkRow(Layout):
+    """Private: the engine's own rows of ``links``, after :class:`LinkField`: true CSI, true
+    3-D distance, achieved rate and its running sum, the report's age, the mode chosen from it,
+    the reported distance."""
+
+    H_TRUE = LinkField.end()
+    D_TRUE = auto()
+    RATE_TRUE = auto()
+    RATE_SUM = auto()
+    AGE = auto()
+    MODE = auto()
+    D_REP = auto()
+
+
+LINK_ROWS = LinkRow.end()
+#: Rows of ``links`` that start as nan (no report yet) and the mode's "none yet".
+LINK_NAN_ROWS = (LinkField.csi, LinkField.csi_time_s, LinkRow.AGE)
+NO_MODE = -1
+
+
+# Recorded columns -------------------------------------------------------------------------
+
+
+class TraceBase(Layout):
+    """Public: the columns of a recorded trace row before the energy and info columns.
+    ``throughput_bps`` is psi (eq. 10), ``flow_bps`` and ``fair_bps`` the end-to-end metrics
+    (docs/model.md), all achieved; the relay position is where the period started, the heading
+    the one it flew."""
+
+    tick = auto()
+    time_s = auto()
+    relay_x_m = auto()
+    relay_y_m = auto()
+    heading_deg = auto()
+    throughput_bps = auto()
+    planned_throughput_bps = auto()
+    sum_csi = auto()
+    flow_bps = auto()
+    fair_bps = auto()
+
+
+class TraceEnergy(Layout):
+    """Public: the columns after :class:`TraceBase` when the energy model is on (docs/model.md,
+    "Energy"), as offsets from where they start: altitude at the period's start; airspeed,
+    climb rate and bank flown in it; the speed (nan: none, held) and climb commanded; state of
+    charge after it; solar and electrical power; sun elevation."""
+
+    altitude_m = auto()
+    speed_mps = auto()
+    climb_mps = auto()
+    bank_deg = auto()
+    speed_cmd_mps = auto()
+    climb_cmd_mps = auto()
+    soc = auto()
+    solar_w = auto()
+    electrical_w = auto()
+    sun_elevation_deg = auto()
+
+
+#: Trace columns stored as integers (the rest are floats).
+INT_COLUMNS = frozenset({TraceBase.tick.name})
+#: Where the energy columns start in a trace row (when the energy model is on).
+ENERGY_AT = TraceBase.end()
+
+
+def trace_columns(energy_on: bool) -> tuple[str, ...]:
+    """The trace columns before the strategy's info values: the one place that picks them."""
+    return TraceBase.names() + (TraceEnergy.names() if energy_on else ())
+
+
+class LinkColumn(Layout):
+    """Public: the columns of one link's recorded row."""
+
+    csi = auto()
+    csi_reported = auto()
+    rate_bps = auto()
+    distance_m = auto()
+    csi_age_s = auto()
+
+
+#: The ``links`` row each :class:`LinkColumn` is recorded from, in column order (plain ints:
+#: compiled code indexes this tuple in a loop, which needs one element type).
+LINK_RECORD = tuple(
+    int(r) for r in (LinkRow.H_TRUE, LinkField.csi, LinkRow.RATE_TRUE, LinkRow.D_TRUE, LinkRow.AGE)
+)
+
+
+# Constants of a run -----------------------------------------------------------------------
+
+
+class IntConst(Layout):
+    """Private: the integer constants ``new_state`` takes: control period, CSI period and
+    latency (µs), record every this many periods, energy on, the kernel takes controls, trace
+    column of the first info value."""
+
+    DT_US = auto()
+    CSI_PERIOD_US = auto()
+    LATENCY_US = auto()
+    EVERY = auto()
+    ENERGY_ON = auto()
+    CONTROLS = auto()
+    INFO_AT = auto()
+
+
+class FloatConst(Layout):
+    """Private: the float constants ``new_state`` takes: the turn limit per period (inf: none),
+    the distance flown per period, the range limit."""
+
+    MAX_TURN = auto()
+    STEP_M = auto()
+    RANGE_M = auto()
+
+
+class EnergyConst(Layout):
+    """Private: slots of a run's packed energy constants (``relaysim.energy.pack``)."""
+
+    MASS = auto()
+    WEIGHT = auto()
+    KA = auto()
+    KB = auto()
+    KSTALL = auto()
+    V_MAX = auto()
+    P_MOTOR_MAX = auto()
+    ETA = auto()
+    P_LOADS = auto()
+    E_MAX = auto()
+    ETA_C = auto()
+    ETA_D = auto()
+    TAPER = auto()
+    TAPER_K = auto()
+    K_PANEL = auto()
+    Z_MIN = auto()
+    Z_MAX = auto()
+    Z_FLOOR = auto()
+    S0 = auto()
+    SIN_LAT = auto()
+    COS_LAT = auto()
+    LON = auto()
+    DT = auto()
+    LAT = auto()
+
+
+# What compiled steps return ----------------------------------------------------------------
+
+
+class Sum(Layout):
+    """The order of ``relaysim.engine.state.totals``: sums over the periods run."""
+
+    achieved = auto()  # psi achieved
+    planned = auto()  # psi planned
+    flow = auto()
+    fair = auto()
+
+
+class Stretch(Layout):
+    """The order of ``relaysim.engine.state.stretch_result``."""
+
+    rows = auto()  # rows recorded
+    measured = auto()  # reports measured for later delivery
+    status = auto()
+    fail_dx = auto()
+    fail_dy = auto()
+    decided = auto()  # the strategy has decided at least once
