@@ -117,10 +117,11 @@ def test_edits_to_framework_and_plugin_kernels_are_seen_in_both_modes(tmp_path):
     # Edit a framework kernel (the rates carried are doubled) and the plugin's helper module.
     kernels = src / "relaysim" / "engine" / "kernels.py"
     text = kernels.read_text()
-    assert text.count("        links[RATE_TRUE, i] = r\n") == 1
+    assert text.count("        links[LinkRow.RATE_TRUE, i] = r\n") == 1
     kernels.write_text(
         text.replace(
-            "        links[RATE_TRUE, i] = r\n", "        r = 2.0 * r\n        links[RATE_TRUE, i] = r\n"
+            "        links[LinkRow.RATE_TRUE, i] = r\n",
+            "        r = 2.0 * r\n        links[LinkRow.RATE_TRUE, i] = r\n",
         )
     )
     helpers = src / "stale_plugin" / "helpers.py"
