@@ -202,7 +202,7 @@ class RelayEnv(gymnasium.Env):
             f"heading {heading:.1f} deg"
         )
         if self.interface.energy_on:
-            e = dict(zip(ENERGY_FIELDS, w.eobs.tolist(), strict=True))
+            e = dict(zip(ENERGY_FIELDS, w.eobs[: len(ENERGY_FIELDS)].tolist(), strict=True))
             line += (
                 f", altitude {e['altitude_m']:.1f} m, speed {e['speed_mps']:.2f} m/s, state of charge "
                 f"{e['soc']:.4f}, solar {e['solar_w']:.1f} W, electrical {e['electrical_w']:.1f} W"

@@ -48,9 +48,11 @@ class Layout(IntEnum):
 
 
 class OwnField(Layout):
-    """Public: what a strategy sees of its own relay (``Observation.energy``, a controls
-    kernel's ``energy``), the first slots of ``veh`` (so what a strategy sees is a view, not a
-    copy). Without the energy model the altitude and speed are the scenario's, the rest nan."""
+    """Public: what a strategy sees of its own relay (``Observation.energy``, a packed kernel's
+    ``own``; a controls kernel's ``energy`` is the first six), the first slots of ``veh`` (so
+    what a strategy sees is a view, not a copy). Without the energy model the altitude and
+    speed are the scenario's, the energy fields nan; the engine writes the throughputs before
+    every decision."""
 
     altitude_m = auto()
     speed_mps = auto()
@@ -58,6 +60,12 @@ class OwnField(Layout):
     solar_w = auto()  # solar power of the latest period
     electrical_w = auto()  # electrical power drawn in the latest period
     sun_elevation_deg = auto()
+    throughput_bps = auto()  # psi_k from the reported CSI (the packed contract's; relaysim.contract)
+    prev_throughput_bps = auto()  # psi_k-1, nan before the first period
+    #: The relay's wind estimate (true wind plus the scenario's estimation error; m/s, the
+    #: air's velocity over the ground, docs/model.md "Wind"); 0.0 in still air (no ``wind:``).
+    wind_east_mps = auto()
+    wind_north_mps = auto()
 
 
 class VehSlot(Layout):
@@ -196,9 +204,30 @@ INT_COLUMNS = frozenset({TraceBase.tick.name})
 ENERGY_AT = TraceBase.end()
 
 
-def trace_columns(energy_on: bool) -> tuple[str, ...]:
+class TraceWind(Layout):
+    """Public: the columns after :class:`TraceBase` (and :class:`TraceEnergy`, when on) when the
+    scenario has a ``wind:`` section (docs/model.md, "Wind"), as offsets from where they start:
+    the true wind and the relay's estimate of it in the period, and the ground speed flown."""
+
+    wind_east_mps = auto()
+    wind_north_mps = auto()
+    wind_est_east_mps = auto()
+    wind_est_north_mps = auto()
+    ground_speed_mps = auto()
+
+
+def wind_at(energy_on: bool) -> int:
+    """Where the wind columns start in a trace row (when the wind is on)."""
+    return ENERGY_AT + (len(TraceEnergy) if energy_on else 0)
+
+
+def trace_columns(energy_on: bool, wind_on: bool = False) -> tuple[str, ...]:
     """The trace columns before the strategy's info values: the one place that picks them."""
-    return TraceBase.names() + (TraceEnergy.names() if energy_on else ())
+    return (
+        TraceBase.names()
+        + (TraceEnergy.names() if energy_on else ())
+        + (TraceWind.names() if wind_on else ())
+    )
 
 
 class LinkColumn(Layout):
@@ -271,6 +300,25 @@ class EnergyConst(Layout):
     LON = auto()
     DT = auto()
     LAT = auto()
+
+
+class WindSlot(Layout):
+    """Private: slots of the run's wind state (``RunState.wind``, docs/model.md, "Wind"): the
+    true wind of the current period and the relay's estimate of it, the mean cached for the
+    altitude ``Z_AT`` (a mean constant in time), the control period (s), the ground speed of the
+    latest period, and the run's sums: time with the wind at least the airspeed, ground speed."""
+
+    E = auto()
+    N = auto()
+    EST_E = auto()
+    EST_N = auto()
+    MEAN_E = auto()
+    MEAN_N = auto()
+    Z_AT = auto()
+    DT = auto()
+    GROUND = auto()
+    T_OVER = auto()
+    GROUND_SUM = auto()
 
 
 # What compiled steps return ----------------------------------------------------------------
