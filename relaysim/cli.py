@@ -293,6 +293,18 @@ def _energy_rows(t: Table, summary: dict) -> None:
         )
 
 
+def _wind_rows(t: Table, summary: dict) -> None:
+    """The wind figures of a run in moving air (docs/model.md, "Wind")."""
+    if "mean_ground_speed_mps" not in summary:
+        return
+    t.add_row("mean ground speed", f"{summary['mean_ground_speed_mps']:.2f} m/s")
+    if summary["relay_blown_away"]:
+        t.add_row(
+            "blown away (wind >= airspeed)",
+            f"{summary['wind_over_airspeed_s']:,.1f} s: the relay could not hold its ground",
+        )
+
+
 def _print_summary(r, path) -> None:
     t = Table(title=f"relaysim run: {r.scenario} / {r.strategy} / seed {r.seed}", show_header=False)
     t.add_column("what", style="bold")
@@ -308,6 +320,7 @@ def _print_summary(r, path) -> None:
     for node, rate in r.link_mean_rate_bps.items():
         t.add_row(f"  link {node} mean rate", f"{rate:.4f} bit/s")
     _energy_rows(t, r.summary)
+    _wind_rows(t, r.summary)
     t.add_row("mode", f"{r.summary['mode']}: {r.summary['mode_reason']}")
     t.add_row("wall time", f"{r.wall_s:.2f} s ({r.summary['us_per_period']:.2f} µs / period)")
     out.print(t)

@@ -338,7 +338,7 @@ class Scenario(_Model):
     #: The solar-powered relay's energy model; null: a massless point at constant speed and
     #: altitude (the paper).
     energy: Energy | None = None
-    #: The moving air (relaysim/wind.py); null: still air. Not yet flown by the engine.
+    #: The moving air (relaysim/wind.py); null: still air. The engine flies in it (docs/model.md, "Wind").
     wind: Wind | None = None
 
     @model_validator(mode="after")

@@ -1,5 +1,6 @@
 """Wind: the moving air the relay flies in (issue 17). The scenario's ``wind:`` section and the
-model's compiled parts; not yet flown by the engine (``simulate_with`` refuses a wind until it is).
+model's compiled parts, which the engine flies in (:func:`wind_now`, :func:`drift`,
+:func:`record_wind`, :class:`Samples`; docs/model.md, "Flight in wind").
 
 The wind is a horizontal vector ``[east, north]`` in m/s, the velocity of the air over the
 ground (a wind ``[10, 0]`` blows TOWARDS the east, from the west). It is the same everywhere
@@ -40,6 +41,7 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from relaysim.compiled import kernel
 from relaysim.errors import ScenarioError
+from relaysim.layout import OwnField, RelaySlot, TraceWind, WindSlot
 
 #: Bound on any wind component (m/s). The strongest jet-stream cores are about 100 m/s.
 MAX_WIND_MPS = 200.0
@@ -330,11 +332,109 @@ class GustStream:
         self.innovation_sigma = sigma_mps * math.sqrt(-math.expm1(-2.0 * ratio))
         self._x = rng.standard_normal(2) * sigma_mps
 
+    def state(self) -> np.ndarray:
+        """The current sample (east, north): the stationary start before any block is drawn."""
+        return self._x.copy()
+
     def next_block(self, samples: int) -> np.ndarray:
         """The next ``samples`` samples, (samples, 2) [east, north] m/s."""
         out = np.empty((samples, 2))
         gust_block(self._x, self.rho, self.innovation_sigma, self._rng.standard_normal((samples, 2)), out)
         return out
+
+
+# The engine's parts: the wind of a period, the drift and the record -------------------------
+#
+# The engine keeps the wind's state in one array of WindSlot slots (relaysim.layout) and calls
+# these only when the scenario has a wind: section (docs/model.md, "Wind").
+
+#: A sample step (µs) so long that every tick falls in sample 0: a part that is not drawn
+#: (no gusts, no estimation error) is one row of zeros.
+NO_STEP_US = 2**62
+
+
+@kernel
+def wind_now(w: np.ndarray, times: np.ndarray, levels: np.ndarray, gust: np.ndarray, g: int,
+             err: np.ndarray, r: int, t: float, z: float, own: np.ndarray) -> None:  # fmt: skip
+    """The wind of the period that starts at time ``t`` at altitude ``z``: the mean
+    (:func:`table_wind`; a mean constant in time is computed once per altitude and cached in
+    ``w``) plus gust sample ``gust[g]``, into ``w[E], w[N]``; the relay's estimate, that plus
+    ``err[r]``, into ``w[EST_E], w[EST_N]`` and what the strategy sees (``own``'s
+    ``wind_east_mps, wind_north_mps``)."""
+    if times.shape[0] == 1:
+        if z != w[WindSlot.Z_AT]:
+            w[WindSlot.MEAN_E], w[WindSlot.MEAN_N] = mean_wind(levels[0], z)
+            w[WindSlot.Z_AT] = z
+        me, mn = w[WindSlot.MEAN_E], w[WindSlot.MEAN_N]
+    else:
+        me, mn = table_wind(times, levels, t, z)
+    e = me + gust[g, 0]
+    n = mn + gust[g, 1]
+    w[WindSlot.E], w[WindSlot.N] = e, n
+    ee = e + err[r, 0]
+    en = n + err[r, 1]
+    w[WindSlot.EST_E], w[WindSlot.EST_N] = ee, en
+    own[OwnField.wind_east_mps], own[OwnField.wind_north_mps] = ee, en
+
+
+@kernel
+def drift(relay: np.ndarray, w: np.ndarray, airspeed: float) -> None:
+    """After the period's flight through the air: the air carries the relay ``wind * dt`` (an
+    addition of its own after the move along the heading), then the period's ground speed and
+    the run's sums (ground speed; time with the wind at least the airspeed)."""
+    dt = w[WindSlot.DT]
+    relay[RelaySlot.X] += w[WindSlot.E] * dt
+    relay[RelaySlot.Y] += w[WindSlot.N] * dt
+    x, y = relay[RelaySlot.X], relay[RelaySlot.Y]
+    ground = math.hypot(x - relay[RelaySlot.X0], y - relay[RelaySlot.Y0]) / dt
+    w[WindSlot.GROUND] = ground
+    w[WindSlot.GROUND_SUM] += ground
+    if math.hypot(w[WindSlot.E], w[WindSlot.N]) >= airspeed:
+        w[WindSlot.T_OVER] += dt
+
+
+@kernel
+def record_wind(w: np.ndarray, row: np.ndarray, at: int) -> None:
+    """The wind columns of a recorded period (:class:`~relaysim.layout.TraceWind`) at ``row[at:]``."""
+    row[at + TraceWind.wind_east_mps] = w[WindSlot.E]
+    row[at + TraceWind.wind_north_mps] = w[WindSlot.N]
+    row[at + TraceWind.wind_est_east_mps] = w[WindSlot.EST_E]
+    row[at + TraceWind.wind_est_north_mps] = w[WindSlot.EST_N]
+    row[at + TraceWind.ground_speed_mps] = w[WindSlot.GROUND]
+
+
+def new_wind_state(dt_s: float) -> np.ndarray:
+    """A run's wind slots before its first period (no mean cached yet, sums zero)."""
+    w = np.zeros(len(WindSlot))
+    w[WindSlot.Z_AT] = np.nan
+    w[WindSlot.DT] = dt_s
+    return w
+
+
+class Samples:
+    """One part of the wind drawn on its grid ``i * step`` (a :class:`GustStream`, or nothing:
+    zeros), handed out per block of control periods as rows ``first .. last`` where ``first``
+    is the last sample of the block before (carried, not drawn twice) and ``last`` the one the
+    block's last period falls in."""
+
+    def __init__(self, stream: GustStream | None, step_s: float) -> None:
+        self._stream = stream
+        self.step_us = round(step_s * 1e6) if stream is not None else NO_STEP_US
+        self._at = 0  # index of the carried sample
+        self._last = np.zeros(2) if stream is None else stream.state()
+
+    def block(self, k0: int, periods: int, dt_us: int) -> tuple[int, np.ndarray]:
+        """(index of row 0, rows (S, 2)) covering control periods ``k0 .. k0+periods-1``."""
+        if self._stream is None:
+            return 0, np.zeros((1, 2))
+        last = (k0 + periods - 1) * dt_us // self.step_us
+        first = self._at
+        rows = np.empty((last - first + 1, 2))
+        rows[0] = self._last
+        if last > first:
+            rows[1:] = self._stream.next_block(last - first)
+        self._at, self._last = last, rows[-1].copy()
+        return first, rows
 
 
 # The mean wind as a table -----------------------------------------------------------------------

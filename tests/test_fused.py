@@ -111,6 +111,38 @@ def test_the_lost_relays_row_is_identical_in_both_modes(tmp_path, strategy):
         np.testing.assert_allclose(trace.info_radial_error_m, radial, rtol=0, atol=1e-6)
 
 
+# In wind (issue 17): a mean, gusts on a grid coarser than the period and an estimation error the
+# strategy sees; with the CSI's latency, loss and error; with the energy model on a profile over
+# altitude; with CSI instants between ticks (the relay part-way along a drifting period).
+WIND = "wind={mean_mps: [-8.0, 5.0], gusts: {sigma_mps: 3.0, time_scale_s: 20.0, step_s: 0.05}, " \
+       "estimate_error: {sigma_mps: 1.0, time_scale_s: 60.0, step_s: 0.1}}"  # fmt: skip
+WIND_CASES = {
+    "wind, latency, loss, error": [WIND, "csi.latency_s=0.05", "csi.loss_probability=0.3", "csi.error_db=2"],
+    "wind above airspeed": ["wind={mean_mps: [-30.0, 0.0], gusts: {sigma_mps: 2.0, time_scale_s: 5.0}}"],
+    "wind, csi between ticks": [WIND, "csi.period_s=0.025", "csi.allow_unaligned_period=true",
+                                "csi.latency_s=0.012"],
+    "wind profile, energy on, latency": [
+        *LOST[:4], "csi.latency_s=0.03",
+        "wind={profile: [{altitude_m: 15000, mean_mps: [2.0, 0.0]}, "
+        "{altitude_m: 25000, mean_mps: [-22.0, 6.0]}], "
+        "gusts: {sigma_mps: 2.0, time_scale_s: 30.0}, estimate_error: {sigma_mps: 0.5, time_scale_s: 10.0}}",
+    ],
+}  # fmt: skip
+
+
+@pytest.mark.parametrize("case", list(WIND_CASES))
+@pytest.mark.parametrize("strategy", ["fixed", "capf", "capf-game", "capf-solar"])
+def test_fused_and_event_modes_are_identical_in_wind(tmp_path, strategy, case):
+    if strategy == "capf-solar" and "energy" not in case:
+        pytest.skip("capf-solar flies with the energy model on")
+    base = ("duration.control_periods=20000", "record.every_periods=7", "record.chunk_rows=256")
+    out = both_modes(tmp_path, "paper-s2", strategy, WIND_CASES[case], base)
+    assert_identical(out)
+    r, res = out["event"]
+    assert "ground_speed_mps" in res.trace.columns and "mean_ground_speed_mps" in r.summary
+    assert r.summary["relay_blown_away"] is (case == "wind above airspeed")
+
+
 @pytest.mark.parametrize(
     "overrides",
     [

@@ -418,16 +418,3 @@ def test_validate_prints_the_wind_at_the_relay_altitude():
     assert wind["at_altitude_m"] == 20_000.0 and wind["speed_mps"] == 38.0 and wind["from_deg"] == 270.0
     bad = CliRunner().invoke(cli, ["validate", "paper-s2", "--set", "wind.file=/nonexistent/w.csv"])
     assert bad.exit_code != 0 and bad.output.strip().count("\n") == 0 and "no such file" in bad.output
-
-
-def test_a_run_refuses_wind_until_the_engine_flies_in_it(tmp_path):
-    result = CliRunner().invoke(
-        cli,
-        ["run", "paper-s2", "-q", "--out", str(tmp_path), "--set", "duration.control_periods=100",
-         "--set", "wind.preset=calm"],
-    )  # fmt: skip
-    assert result.exit_code != 0
-    assert (
-        result.output.strip()
-        == "error: wind: the engine does not fly in wind yet; remove the wind section to run"
-    )

@@ -41,7 +41,11 @@ from relaysim.engine.kernels import (
     sense_at,
 )
 from relaysim.engine.state import INVALID_HEADING, RELAY_LOST
-from relaysim.layout import ENERGY_AT, CmdField, LinkField, LinkRow, OwnField, RelaySlot, VehSlot
+from relaysim.layout import ENERGY_AT, CmdField, LinkField, LinkRow, OwnField, RelaySlot, VehSlot, wind_at
+from relaysim.wind import drift, record_wind, wind_now
+
+#: Where the wind columns start in a trace row, with the energy model off and on.
+WIND_AT, WIND_AT_ENERGY = wind_at(False), wind_at(True)
 
 
 @step
@@ -89,7 +93,13 @@ def csi_phase(st, tick):
 @step
 def before_decision(st, tick):
     """Step 3: true link state for this tick (unless the CSI phase measured it); returns
-    (ready, psi_k, psi_k-1): the strategy decides only when every node has reported."""
+    (ready, psi_k, psi_k-1): the strategy decides only when every node has reported. In wind,
+    first the period's wind (true and as the relay estimates it, at its current altitude)."""
+    if st.wind_on:
+        t_us = tick * st.dt_us
+        wind_now(st.wind, st.wind_times, st.wind_levels, st.gust_block, t_us // st.gust_us - st.gust_first,
+                 st.west_block, t_us // st.west_us - st.west_first, t_us / 1e6, st.veh[OwnField.altitude_m],
+                 st.veh)  # fmt: skip
     if st.true_tick != tick:
         j = tick - st.block_start
         links = st.links
@@ -126,6 +136,8 @@ def after_decision(st, tick, dx, dy, decided):
         st.achieved_sum += advance(
             st.relay, dx, dy, st.max_turn_rad, st.step_m, t_s, st.links, st.table, st.range_m
         )
+    if st.wind_on:  # the air carries the relay (after its flight through the air)
+        drift(st.relay, st.wind, st.veh[OwnField.speed_mps])
     st.planned_sum += psi
     flow, fair = end_to_end(st.links)
     st.flow_sum += flow
@@ -137,6 +149,8 @@ def after_decision(st, tick, dx, dy, decided):
         record_row(tick, t_s, st.relay, st.links, psi, flow, fair, row, st.links_out[r])
         if st.energy_on:
             record_energy(st.veh, row, ENERGY_AT)
+        if st.wind_on:
+            record_wind(st.wind, row, WIND_AT_ENERGY if st.energy_on else WIND_AT)
         record_info(st, row)
         st.rows = r + 1
     if lost:

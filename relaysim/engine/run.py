@@ -37,7 +37,7 @@ from relaysim.errors import (
     StrategyNotFoundError,
     StrategyRuntimeError,
 )
-from relaysim.layout import LinkRow, OwnField, VehSlot, trace_columns
+from relaysim.layout import LinkRow, OwnField, VehSlot, WindSlot, trace_columns
 from relaysim.loading import scenario_from_dict
 from relaysim.recorder import Recorder
 from relaysim.scenario import Scenario
@@ -183,8 +183,6 @@ def simulate_with(
 ) -> RunResult:
     """Run an already built strategy object on ``s`` (the scenario's strategy name is only
     used when ``origin`` is given)."""
-    if s.wind is not None:  # relaysim/wind.py is not wired in yet: refuse it rather than ignore it
-        raise ScenarioError("wind: the engine does not fly in wind yet; remove the wind section to run")
     if origin is None:
         cls = type(strat)
         name = str(getattr(strat, "name", cls.__name__))
@@ -227,7 +225,7 @@ def simulate_with(
         resolved_scenario=s.resolved(),
         chunk_rows=s.record.chunk_rows,
         links=s.record.links,
-        trace_columns=trace_columns(s.energy is not None),
+        trace_columns=trace_columns(s.energy is not None, s.wind is not None),
     )
     rec.open()
     started = time.perf_counter()
@@ -274,6 +272,7 @@ def simulate_with(
         # e.g. the --policy given, with the hash of what it names
         "strategy_options": json.dumps(identity.options_identity(options), sort_keys=True),
         **energy_summary(world),
+        **wind_summary(world),
     }
     try:
         summary.update(_strategy_summary(strat, name))
@@ -320,6 +319,20 @@ def energy_summary(world: World) -> dict[str, float | bool]:
         "relay_lost": world.lost_after is not None,
         "relay_lost_s": float(v[VehSlot.T_LOST]),
         "final_altitude_m": float(v[OwnField.altitude_m]),
+    }
+
+
+def wind_summary(world: World) -> dict[str, float | bool]:
+    """The run's wind figures (docs/model.md, "Wind"): nothing in still air (no ``wind:``)."""
+    if not world.wind_on:
+        return {}
+    w = world.wind
+    over = float(w[WindSlot.T_OVER])
+    return {
+        # Time with the wind at least the airspeed: the relay cannot hold its ground then.
+        "wind_over_airspeed_s": over,
+        "relay_blown_away": over > 0.0,
+        "mean_ground_speed_mps": float(w[WindSlot.GROUND_SUM]) / max(1, world.periods_done),
     }
 
 

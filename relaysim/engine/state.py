@@ -106,6 +106,17 @@ FIELDS = (
     ("rows", i8),
     ("trace_out", _m),
     ("links_out", _c),
+    # The wind (relaysim.wind; set by set_wind, only when the scenario has a wind: section).
+    ("wind_on", b1),  # the relay flies in moving air (else: still air, nothing of this is used)
+    ("wind", _v),  # WindSlot (relaysim.layout)
+    ("wind_times", _v),  # the mean's times (T,) and levels (T, L, 3): relaysim.wind.WindField
+    ("wind_levels", _c),
+    ("gust_us", i8),  # the gusts' sample step (µs) and the current block's samples from gust_first
+    ("gust_first", i8),
+    ("gust_block", _m),
+    ("west_us", i8),  # the same for the wind estimate's error
+    ("west_first", i8),
+    ("west_block", _m),
 )
 
 
@@ -159,6 +170,9 @@ def _new_state(
     n = dz2.shape[0]
     st.obs_xy, st.obs_heading, st.obs_node = np.empty(2), np.empty(2), np.empty((n, 2))
     st.obs_csi, st.obs_time, st.obs_rates = np.empty(n), np.empty(n), np.empty(n)
+    st.wind_on, st.wind, st.wind_times, st.wind_levels = False, np.zeros(0), np.zeros(0), np.zeros((0, 0, 0))
+    st.gust_us, st.gust_first, st.gust_block = 1, 0, np.zeros((0, 0))
+    st.west_us, st.west_first, st.west_block = 1, 0, np.zeros((0, 0))
     return st
 
 
@@ -222,6 +236,22 @@ def set_block(st, block_start, csi_first, node_block, fade_block, gain_block, re
     st.block_start, st.csi_first = block_start, csi_first
     st.node_block, st.fade_block = node_block, fade_block
     st.gain_block, st.recv_block = gain_block, recv_block
+
+
+@step
+def set_wind(st, wind, times, levels, gust_us, west_us):
+    """Fly in wind (relaysim.wind): its slots, the mean's table and the sample steps (µs) of the
+    gusts and of the estimate's error. The samples come with each block (:func:`set_wind_block`)."""
+    st.wind_on, st.wind, st.wind_times, st.wind_levels = True, wind, times, levels
+    st.gust_us, st.west_us = gust_us, west_us
+
+
+@step
+def set_wind_block(st, gust_first, gust_block, west_first, west_block):
+    """Install a new block's wind samples: gusts and estimate errors, rows from sample
+    ``gust_first`` and ``west_first``."""
+    st.gust_first, st.gust_block = gust_first, gust_block
+    st.west_first, st.west_block = west_first, west_block
 
 
 @step

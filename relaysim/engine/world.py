@@ -16,7 +16,7 @@ import numpy as np
 from relaysim import energy, mobility
 from relaysim.channel import ChannelModel, FadingStream, link_csi
 from relaysim.engine.decision import held_controls, held_heading
-from relaysim.engine.state import new_state, set_block
+from relaysim.engine.state import new_state, set_block, set_wind, set_wind_block
 from relaysim.layout import (
     LINK_NAN_ROWS,
     LINK_ROWS,
@@ -34,9 +34,12 @@ from relaysim.layout import (
 )
 from relaysim.scenario import Scenario
 from relaysim.sun import sun_vector
+from relaysim.wind import GustStream, Samples, new_wind_state
 
 #: SeedSequence spawn keys: one independent stream per component and link (never reordered).
 STREAM_FADING, STREAM_CSI_ERROR, STREAM_CSI_LOSS, STREAM_STRATEGY = 1, 2, 3, 4
+#: The wind's gusts and the error of the relay's wind estimate (drawn only in wind).
+STREAM_WIND, STREAM_WIND_ESTIMATE = 5, 6
 
 BLOCK_PERIODS = 16384
 
@@ -102,6 +105,11 @@ class Block(NamedTuple):
     fade: np.ndarray  # (periods, n+1) |g|^2
     gain: np.ndarray  # (CSI instants, n+1) CSI estimation error factor
     received: np.ndarray  # (CSI instants, n+1) report got through
+    # In wind (relaysim.wind.Samples): gust and estimate-error samples from index *_first.
+    gust_first: int = 0
+    gust: np.ndarray | None = None
+    west_first: int = 0
+    west: np.ndarray | None = None
 
 
 class Measured(NamedTuple):
@@ -174,7 +182,8 @@ class World:
         turn = s.relay.max_turn_rate_rad_s
         # The relay's altitude and energy (docs/model.md, "Energy"); dz2 follows its altitude.
         self.energy_on = s.energy is not None
-        self.trace_columns = trace_columns(self.energy_on)
+        self.wind_on = s.wind is not None
+        self.trace_columns = trace_columns(self.energy_on, self.wind_on)
         self.node_alt = np.ascontiguousarray(self.channel.node_altitudes_m, dtype=np.float64)
         self.dz2 = self.channel.dz2
         self.veh = np.full(VEH_SLOTS, np.nan)
@@ -182,6 +191,7 @@ class World:
         self.veh[[OwnField.altitude_m, VehSlot.Z0, OwnField.speed_mps]] = z0, z0, v0
         self.veh[[VehSlot.VZ, VehSlot.BANK]] = 0.0
         self.eobs = self.veh[:N_OWN]  # altitude and speed: set just above
+        self.veh[[OwnField.wind_east_mps, OwnField.wind_north_mps]] = 0.0  # still air until a period's wind
         self.econst = np.zeros(0)
         if s.energy is not None:
             self.econst = energy_constants(s)
@@ -236,6 +246,27 @@ class World:
             eobs=self.eobs,
             decide_x=decide if controls else held_controls(),
         )
+        if self.wind_on:
+            self._fly_in_wind(s)
+
+    def _fly_in_wind(self, s: Scenario) -> None:
+        """The wind's mean, its streams (gusts, estimate error) and slots, given to the state."""
+        w = s.wind
+        assert w is not None
+        field = w.field(s.start_datetime if s.start_utc is not None else None)
+        self.wind = new_wind_state(self.dt_s)
+        parts = []
+        for part, key in ((w.gusts, STREAM_WIND), (w.estimate_error, STREAM_WIND_ESTIMATE)):
+            if part is None:
+                parts.append(Samples(None, 1.0))
+            else:
+                gusts = GustStream(stream(s.seed, key), part.sigma_mps, part.time_scale_s, part.step_s)
+                parts.append(Samples(gusts, part.step_s))
+        self.gusts, self.west = parts
+        self.wind_times = np.ascontiguousarray(field.times, dtype=np.float64)
+        self.wind_levels = np.ascontiguousarray(field.levels, dtype=np.float64)
+        steps = self.gusts.step_us, self.west.step_us
+        set_wind(self.state, self.wind, self.wind_times, self.wind_levels, *steps)
 
     def trace_buffers(self, info_size: int) -> tuple[np.ndarray, np.ndarray]:
         """Empty (trace rows, link rows) buffers for one stretch, ``info_size`` info columns."""
@@ -275,12 +306,18 @@ class World:
             received = np.ascontiguousarray(
                 np.stack([r.random(count) >= self.loss_p for r in self.loss_rngs], axis=1)
             )
-        return Block(k0, periods, first, node_xy, fade, gain, received)
+        if not self.wind_on:
+            return Block(k0, periods, first, node_xy, fade, gain, received)
+        gust_first, gust = self.gusts.block(k0, periods, self.dt_us)
+        west_first, west = self.west.block(k0, periods, self.dt_us)
+        return Block(k0, periods, first, node_xy, fade, gain, received, gust_first, gust, west_first, west)
 
     def install_block(self, b: Block) -> None:
         """Make ``b`` the current block (for Python and the compiled state)."""
         self.block = b
         set_block(self.state, b.start, b.csi_first, b.node_xy, b.fade, b.gain, b.received)
+        if self.wind_on:
+            set_wind_block(self.state, b.gust_first, b.gust, b.west_first, b.west)
 
     def fill_block(self, k0: int, periods: int) -> None:
         """Draw and install the block of control periods ``k0 .. k0+periods-1``."""
