@@ -252,15 +252,15 @@ LINK_RECORD = tuple(
 
 class IntConst(Layout):
     """Private: the integer constants ``new_state`` takes: control period, CSI period and
-    latency (µs), record every this many periods, energy on, the kernel takes controls, trace
-    column of the first info value."""
+    latency (µs), record every this many periods, energy on, the decision kernel's contract
+    (``relaysim.contract``: its code), trace column of the first info value."""
 
     DT_US = auto()
     CSI_PERIOD_US = auto()
     LATENCY_US = auto()
     EVERY = auto()
     ENERGY_ON = auto()
-    CONTROLS = auto()
+    CONTRACT = auto()
     INFO_AT = auto()
 
 

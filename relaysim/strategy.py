@@ -22,15 +22,16 @@ from typing import Any, ClassVar, NamedTuple, Protocol, runtime_checkable
 import numpy as np
 
 from relaysim.channel import ChannelModel
+from relaysim.contract import CONTROLS, PACKED, STEER, call_kernel, contract_of, entry_point, kernel_arrays
 from relaysim.energy import EnergyModel
-from relaysim.layout import OwnField
+from relaysim.layout import CmdField, LinkField, OwnField
 from relaysim.rates import RateTable
 
-#: What a strategy sees of the relay's energy state, in the order of ``Observation.energy``
-#: (and of a controls kernel's ``energy`` argument). Without the energy model the altitude and
+#: What a strategy sees of the relay's energy state, the first fields of ``Observation.energy``
+#: (and a controls kernel's whole ``energy`` argument). Without the energy model the altitude and
 #: speed are the scenario's and the rest is nan.
 #: Declared in ``relaysim.layout.OwnField`` (append-only): these six names and their offsets are
-#: published and never change.
+#: published and never change; ``Observation.energy`` holds every ``OwnField`` field after them.
 ENERGY_FIELDS = OwnField.names()[:6]
 ALTITUDE, SPEED, SOC, SOLAR_W, ELECTRICAL_W, SUN_ELEVATION = tuple(OwnField)[:6]
 
@@ -80,8 +81,12 @@ class _ObservationFields(NamedTuple):
     rates_bps: np.ndarray  # (n+1,) C_i from the reported csi (0 beyond range)
     throughput_bps: float  # psi_k
     prev_throughput_bps: float  # psi_{k-1}, nan at k = 0
-    #: (6,) the relay's own state, fields ENERGY_FIELDS (None when built by hand without it)
+    #: (N_OWN,) the relay's own state, fields relaysim.layout.OwnField (ENERGY_FIELDS first);
+    #: None, or fewer fields, when built by hand (the missing ones read nan by name)
     energy: np.ndarray | None = None
+    #: (LinkField rows, n+1) the per-link block: csi, csi_time_s and rates_bps are its rows
+    #: (None when built by hand; per-link fields by name then are those three)
+    links: np.ndarray | None = None
 
 
 class Observation(_ObservationFields):
@@ -89,11 +94,24 @@ class Observation(_ObservationFields):
 
     A NamedTuple rather than a frozen dataclass: one is built every control period, and on
     CPython a NamedTuple is several times cheaper to construct (see docs/design.md). The age of
-    each report is derived on demand from its measurement time, and the fields of ``energy``
-    by name.
+    each report is derived on demand from its measurement time. Every field of the relaysim.layout
+    layouts reads by name: ``obs.soc``, ``obs.wind_east_mps`` (a float from ``energy``, fields
+    ``OwnField``; nan if ``energy`` lacks it) and a per-link row (an array from ``links``, rows
+    ``LinkField``). Fields may be appended to the tuple too: read them by name, not by position.
     """
 
     __slots__ = ()
+
+    def __getattr__(self, name: str):
+        # Only for names the tuple and its properties lack: every other OwnField / LinkField name.
+        if name in _OWN_NAMES:
+            return self._energy(OwnField[name])
+        if name in _LINK_NAMES:
+            links = self.links
+            if links is None or links.shape[0] <= LinkField[name]:
+                return np.full(np.shape(self.csi), math.nan)
+            return links[LinkField[name]]
+        raise AttributeError(f"'Observation' object has no attribute {name!r}")
 
     @property
     def csi_age_s(self) -> np.ndarray:
@@ -101,7 +119,8 @@ class Observation(_ObservationFields):
         return self.time_s - self.csi_time_s
 
     def _energy(self, i: int) -> float:
-        return math.nan if self.energy is None else float(self.energy[i])
+        e = self.energy
+        return math.nan if e is None or len(e) <= i else float(e[i])
 
     @property
     def altitude_m(self) -> float:
@@ -129,6 +148,8 @@ class Observation(_ObservationFields):
         return self._energy(SUN_ELEVATION)
 
 
+_OWN_NAMES = frozenset(OwnField.names())
+_LINK_NAMES = frozenset(LinkField.names())
 _NO_INFO: Mapping[str, float] = MappingProxyType({})
 
 
@@ -189,15 +210,22 @@ class InfoBuffer(Mapping[str, float]):
 class FusedDecide(NamedTuple):
     """What a strategy offers for fused mode (optional): a compiled decision kernel.
 
-    ``kernel`` is a module-level function decorated with :func:`relaysim.kernel` with the
-    signature ``kernel(time_s, relay_xy, heading, node_xy, csi, csi_time_s, rates_bps,
-    throughput_bps, prev_throughput_bps, params, info) -> (dx, dy)``: the Observation's fields
-    (floats and float64 arrays), the strategy's constants ``params`` (a float64 array) and
-    ``info``, the array of its :class:`InfoBuffer`, which the kernel fills. A *controls* kernel
-    takes two more arrays, ``energy`` (the Observation's, fields ``ENERGY_FIELDS``) and
-    ``command``, three floats it may set: speed (m/s), climb rate (m/s), target altitude (m);
-    nan (as the engine fills it every period) means hold, as ``None`` does in a
-    :class:`Decision`. It must compute
+    ``kernel`` is a module-level function decorated with :func:`relaysim.kernel` honouring one
+    of the contracts of :mod:`relaysim.contract`; use the *packed* one::
+
+        kernel(time_s, relay_xy, heading, node_xy, links, own, params, info, command) -> (dx, dy)
+
+    ``links`` is the per-link block (rows ``relaysim.layout.LinkField``: ``links[LinkField.csi]``,
+    ``csi_time_s``, ``rates_bps`` ...), ``own`` the relay's own block (``OwnField``: altitude,
+    speed, energy, ``throughput_bps``, ``prev_throughput_bps`` ...), both append-only, so a kernel
+    keeps working when fields are added; ``params`` the strategy's constants (a float64 array),
+    ``info`` the array of its :class:`InfoBuffer`, which the kernel fills, and ``command`` three
+    floats it may set (``CmdField``): speed (m/s), climb rate (m/s), target altitude (m); nan (as
+    the engine fills it every period) means hold, as ``None`` does in a :class:`Decision`. The
+    older contracts still work unchanged: *steer*, ``kernel(time_s, relay_xy, heading, node_xy,
+    csi, csi_time_s, rates_bps, throughput_bps, prev_throughput_bps, params, info)``, and
+    *controls*, the same then ``energy`` (the first six ``OwnField`` fields) and ``command``.
+    It must compute
     exactly what ``decide`` computes; :class:`KernelStrategy` makes that so by construction, and
     ``relaysim.testing.check_strategy`` runs both modes and compares. A kernel that breaks the
     contract is rejected when a run starts, with one line saying what to fix.
@@ -241,84 +269,80 @@ class KernelStrategy:
         self._params = np.ascontiguousarray(self.setup(ctx), dtype=np.float64)
         self._info = InfoBuffer(self.keys(ctx))
         self._kernel = type(self).kernel
-        self._controls = takes_controls(self._kernel)
-        self._command = np.full(3, np.nan)
-        self._no_energy = np.full(len(ENERGY_FIELDS), np.nan)
+        self._contract = contract_of(self._kernel) or STEER  # another arity fails when called
+        self._command = np.full(len(CmdField), np.nan)
         self._entry: Any = None  # the kernel compiled for the contract's types, without dispatch
-        self._arrays: tuple = ()  # the observation arrays the entry point was checked for
+        self._seen: tuple = ()  # the observation's arrays the entry point was checked for
+        self._arrays: tuple = ()  # the kernel's array arguments made from them (the same arrays)
 
     def decide(self, obs: Observation) -> Decision:
-        _, t, xy, h, node, csi, csi_time, rates, psi, prev, energy = obs
-        seen = self._arrays
-        call: Any
-        if (
+        # NOTE: the engine passes the same buffers every period; calling the compiled entry point
+        # for their (checked) types skips about a microsecond of numba's dispatch. Other
+        # observations go through relaysim.contract.call_kernel, which makes what is missing.
+        c, seen, cmd = self._contract, self._seen, self._command
+        xy, h, node = obs.relay_xy, obs.heading, obs.node_xy
+        if c is PACKED:
+            links, own = obs.links, obs.energy
+            if (
+                seen
+                and xy is seen[0]
+                and h is seen[1]
+                and node is seen[2]
+                and links is seen[3]
+                and own is seen[4]
+            ):
+                cmd[0] = cmd[1] = cmd[2] = math.nan
+                dx, dy = self._entry(obs.time_s, xy, h, node, links, own, self._params, self._info.array, cmd)
+            else:
+                dx, dy = self._slow(obs, (xy, h, node, links, own))
+        elif (
             seen
             and xy is seen[0]
             and h is seen[1]
             and node is seen[2]
-            and csi is seen[3]
-            and (csi_time is seen[4] and rates is seen[5])
+            and obs.csi is seen[3]
+            and (obs.csi_time_s is seen[4] and obs.rates_bps is seen[5])
+            and (c is STEER or obs.energy is seen[6])
         ):
-            # NOTE: the engine passes the same buffers every period; calling the compiled entry
-            # point for their (checked) types skips about a microsecond of numba's dispatch.
-            call = self._entry
+            a = self._arrays
+            if c is STEER:
+                dx, dy = self._entry(obs.time_s, xy, h, node, a[3], a[4], a[5], obs.throughput_bps,
+                                     obs.prev_throughput_bps, self._params, self._info.array)  # fmt: skip
+                return Decision((dx, dy), self._info)
+            cmd[0] = cmd[1] = cmd[2] = math.nan
+            dx, dy = self._entry(obs.time_s, xy, h, node, a[3], a[4], a[5], obs.throughput_bps,
+                                 obs.prev_throughput_bps, self._params, self._info.array, a[6],
+                                 cmd)  # fmt: skip
         else:
-            call = self._kernel
-            self._arrays = _contract_arrays(self._kernel, (xy, h, node, csi, csi_time, rates))
-            if self._arrays:
-                self._entry = _entry_point(self._kernel)
-        if not self._controls:
-            dx, dy = call(t, xy, h, node, csi, csi_time, rates, psi, prev, self._params, self._info.array)
-            return Decision((dx, dy), self._info)
-        cmd = self._command
-        cmd[0] = cmd[1] = cmd[2] = math.nan
-        if type(energy) is not np.ndarray or energy.dtype != np.float64 or not energy.flags.c_contiguous:
-            energy = self._no_energy if energy is None else np.ascontiguousarray(energy, dtype=np.float64)
-        dx, dy = call(t, xy, h, node, csi, csi_time, rates, psi, prev, self._params, self._info.array,
-                      energy, cmd)  # fmt: skip
+            seen = (xy, h, node, obs.csi, obs.csi_time_s, obs.rates_bps)
+            dx, dy = self._slow(obs, seen if c is STEER else (*seen, obs.energy))
+            if c is STEER:
+                return Decision((dx, dy), self._info)
         v, vz, z = float(cmd[0]), float(cmd[1]), float(cmd[2])
         # NOTE: x != x is nan; spelled out rather than a generator (microseconds a period).
         return Decision(
             (dx, dy), self._info, None if v != v else v, None if vz != vz else vz, None if z != z else z
         )
 
+    def _slow(self, obs: Observation, seen: tuple) -> tuple[float, float]:
+        """The decision through relaysim.contract.call_kernel; remembers ``seen`` (the
+        observation's arrays) for the fast path when the kernel takes them as they are."""
+        arrays, as_they_are = kernel_arrays(self._contract, obs)
+        out = call_kernel(
+            self._contract, self._kernel, obs, self._params, self._info.array, self._command, arrays
+        )
+        entry = entry_point(self._contract, self._kernel) if as_they_are else None
+        self._seen, self._arrays, self._entry = (seen, arrays, entry) if entry is not None else ((), (), None)
+        return out
+
     def fused(self) -> FusedDecide:
         return FusedDecide(type(self).kernel, self._params, self._info)
 
 
-def _contract_arrays(kernel, arrays: tuple) -> tuple:
-    """``arrays`` if they have the contract's types (float64, C-contiguous; node_xy 2-D, the
-    rest 1-D) and the kernel is compiled for them, else ()."""
-    for i, a in enumerate(arrays):
-        if not (
-            type(a) is np.ndarray
-            and a.dtype == np.float64
-            and a.flags.c_contiguous
-            and a.ndim == (2 if i == 2 else 1)
-        ):
-            return ()
-    return arrays if _entry_point(kernel) is not None else ()
-
-
 def takes_controls(kernel) -> bool:
-    """Whether a decision kernel takes the controls contract's 13 arguments (else 11; the
-    contract's check, ``relaysim.engine.decision.check_kernel``, refuses any other count)."""
-    import inspect
-
-    py = getattr(kernel, "py_func", kernel)
-    try:
-        return len(inspect.signature(py).parameters) == 13
-    except (TypeError, ValueError):
-        return False
-
-
-def _entry_point(kernel):
-    """The kernel's compiled entry point for the contract's signature, if it has one."""
-    from relaysim.engine.state import DECIDE_CONTROLS_SIGNATURE, DECIDE_SIGNATURE
-
-    sig = DECIDE_CONTROLS_SIGNATURE if takes_controls(kernel) else DECIDE_SIGNATURE
-    overload = getattr(kernel, "overloads", {}).get(sig.args)
-    return None if overload is None else overload.entry_point
+    """Whether a decision kernel takes the controls contract's 13 arguments
+    (``relaysim.contract.contract_of(kernel) is CONTROLS``)."""
+    return contract_of(kernel) is CONTROLS
 
 
 @runtime_checkable

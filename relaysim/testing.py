@@ -40,6 +40,7 @@ import pandas as pd
 
 from relaysim import energy as E
 from relaysim.atmosphere import pressure_pa
+from relaysim.contract import N_LINK_FIELDS, STEER, call_kernel, contract_of
 from relaysim.engine.processes import _commands
 from relaysim.engine.run import (
     build_world,
@@ -51,10 +52,11 @@ from relaysim.engine.run import (
 )
 from relaysim.engine.world import World
 from relaysim.errors import RelaysimError
+from relaysim.layout import CmdField, LinkField
 from relaysim.loading import scenario_from_dict
 from relaysim.results import load_results
 from relaysim.scenario import Scenario
-from relaysim.strategy import ENERGY_FIELDS, Decision, Observation, info_number, takes_controls
+from relaysim.strategy import ENERGY_FIELDS, Decision, Observation, info_number
 from relaysim.sun import beam_wm2, extraterrestrial_wm2
 
 CHECK_SCENARIO: dict[str, Any] = {
@@ -190,7 +192,10 @@ def _check_on(factory, params, s: Scenario, count: int, run: bool) -> list[str]:
 
 def observations_for(scenario: Scenario, count: int, seed: int = 0) -> list[Observation]:
     """Plausible observations: nodes on their paths, relay near the start, noisy CSI, and the
-    relay's energy state (:func:`energy_states`)."""
+    relay's energy state (:func:`energy_states`: its six ``ENERGY_FIELDS``; the throughputs are
+    the observation's own fields, and a packed kernel's ``own`` gets them from there). ``csi``,
+    ``csi_time_s`` and ``rates_bps`` are rows of ``links`` as in the engine; a ``LinkField`` row
+    without a sampler here is nan."""
     world = World(scenario)
     rng = np.random.default_rng(seed)
     n = world.n_links
@@ -209,8 +214,13 @@ def observations_for(scenario: Scenario, count: int, seed: int = 0) -> list[Obse
         rates = table.rate(csi) * (world.channel.distances(relay, xy) <= world.channel.range_m)
         csi_time = t - rng.uniform(0, 1, n) * (k % 3)
         prev = math.nan if k == 0 else float(rates.sum() + rng.integers(-2, 3))
+        links = np.full((N_LINK_FIELDS, n), np.nan)
+        links[LinkField.csi], links[LinkField.csi_time_s], links[LinkField.rates_bps] = csi, csi_time, rates
+        csi, csi_time, rates = links[LinkField.csi], links[LinkField.csi_time_s], links[LinkField.rates_bps]
         out.append(
-            Observation(k, t, relay, heading, xy, csi, csi_time, rates, float(rates.sum()), prev, states[k])
+            Observation(
+                k, t, relay, heading, xy, csi, csi_time, rates, float(rates.sum()), prev, states[k], links
+            )
         )
     return out
 
@@ -270,7 +280,7 @@ def _decisions(factory, params, s: Scenario, observations: list[Observation], pr
     decisions = []
     keys = None
     for obs in observations:
-        before = [np.array(a, copy=True) for a in obs[2:8]] + [np.array(obs.energy, copy=True)]
+        before = _copies(obs)
         try:
             d = strategy.decide(obs)
         except Exception as exc:  # noqa: BLE001
@@ -292,9 +302,27 @@ def _decisions(factory, params, s: Scenario, observations: list[Observation], pr
     return decisions
 
 
+def _arrays(obs: Observation) -> list:
+    """An observation's arrays: relay_xy .. rates_bps, energy, links."""
+    return [
+        obs.relay_xy,
+        obs.heading,
+        obs.node_xy,
+        obs.csi,
+        obs.csi_time_s,
+        obs.rates_bps,
+        obs.energy,
+        obs.links,
+    ]
+
+
+def _copies(obs: Observation) -> list[np.ndarray]:
+    return [np.array(a, copy=True) for a in _arrays(obs)]
+
+
 def _written(before: list[np.ndarray], obs: Observation) -> bool:
-    """Whether an observation's arrays (energy last) differ from their copies ``before``."""
-    after = [*obs[2:8], obs.energy]
+    """Whether an observation's arrays differ from their copies ``before`` (:func:`_copies`)."""
+    after = _arrays(obs)
     return any(not np.array_equal(b, a, equal_nan=True) for b, a in zip(before, after, strict=True))
 
 
@@ -353,20 +381,14 @@ def _kernel_decisions(factory, params, s: Scenario, observations: list[Observati
         return None
     kernel, info, keys = fused.kernel, fused.info.array, tuple(fused.info)
     kparams = np.ascontiguousarray(fused.params, dtype=np.float64)
-    controls = takes_controls(kernel)
-    command = np.full(3, np.nan)
+    contract = contract_of(kernel) or STEER  # build_world refused any other
+    command = np.full(len(CmdField), np.nan)
     decisions = []
     for obs in observations:
-        _, t, xy, h, node, csi, csi_time, rates, psi, prev, energy = obs
-        before = [np.array(a, copy=True) for a in obs[2:8]] + [np.array(energy, copy=True)]
-        command[:] = np.nan
+        before = _copies(obs)
+        command[:] = np.nan  # a steer kernel's: never set
         try:
-            if controls:
-                dx, dy = kernel(
-                    t, xy, h, node, csi, csi_time, rates, psi, prev, kparams, info, energy, command
-                )
-            else:
-                dx, dy = kernel(t, xy, h, node, csi, csi_time, rates, psi, prev, kparams, info)
+            dx, dy = call_kernel(contract, kernel, obs, kparams, info, command)
         except Exception as exc:  # noqa: BLE001
             problems.append(f"the fused kernel raised {type(exc).__name__}: {exc} (observation {obs.tick})")
             return None

@@ -17,7 +17,7 @@ from typing import ClassVar
 import numpy as np
 
 from relaysim.compiled import kernel
-from relaysim.layout import Layout
+from relaysim.layout import Layout, LinkField, OwnField
 from relaysim.strategy import KernelStrategy, StrategyContext
 
 #: Codes recorded as ``info.rule``: which branch of Algorithm 1 decided.
@@ -139,19 +139,19 @@ def capf_fused(
     relay_xy: np.ndarray,
     heading: np.ndarray,
     node_xy: np.ndarray,
-    csi: np.ndarray,
-    csi_time: np.ndarray,
-    rates: np.ndarray,
-    psi: float,
-    prev_psi: float,
+    links: np.ndarray,
+    own: np.ndarray,
     params: np.ndarray,
     info: np.ndarray,
+    command: np.ndarray,
 ) -> tuple[float, float]:
-    """The decision kernel (relaysim.strategy.FusedDecide): params in :class:`Param` order."""
+    """The decision kernel (relaysim.contract's packed contract): params in :class:`Param` order."""
     delta_min, inclusive = params[Param.DELTA_MIN], params[Param.INCLUSIVE] != 0.0
+    psi, prev_psi = own[OwnField.throughput_bps], own[OwnField.prev_throughput_bps]
     return capf_decide(
-        relay_xy, heading, node_xy, csi, params, psi, prev_psi, delta_min, inclusive, info, Param.W0, 0
-    )
+        relay_xy, heading, node_xy, links[LinkField.csi], params, psi, prev_psi, delta_min, inclusive, info,
+        Param.W0, 0,
+    )  # fmt: skip
 
 
 def parse_angle_rule(angle_rule: str) -> bool:

@@ -16,7 +16,7 @@ from typing import ClassVar
 import numpy as np
 
 from relaysim.compiled import kernel
-from relaysim.layout import Layout
+from relaysim.layout import Layout, LinkField, OwnField
 from relaysim.strategy import KernelStrategy, StrategyContext
 
 from .capf import H_FLOOR, INFO_KEYS, capf_decide, parse_angle_rule, resolve_delta_min
@@ -85,18 +85,17 @@ def game_fused(
     relay_xy: np.ndarray,
     heading: np.ndarray,
     node_xy: np.ndarray,
-    csi: np.ndarray,
-    csi_time: np.ndarray,
-    rates: np.ndarray,
-    psi: float,
-    prev_psi: float,
+    links: np.ndarray,
+    own: np.ndarray,
     params: np.ndarray,
     info: np.ndarray,
+    command: np.ndarray,
 ) -> tuple[float, float]:
-    """The decision kernel (relaysim.strategy.FusedDecide): params in :class:`Param` order."""
+    """The decision kernel (relaysim.contract's packed contract): params in :class:`Param` order."""
     p = params
     return game_decide(
-        relay_xy, heading, node_xy, csi, rates, p[Param.MAX_WEIGHT], psi, prev_psi, p[Param.DELTA_MIN],
+        relay_xy, heading, node_xy, links[LinkField.csi], links[LinkField.rates_bps], p[Param.MAX_WEIGHT],
+        own[OwnField.throughput_bps], own[OwnField.prev_throughput_bps], p[Param.DELTA_MIN],
         p[Param.INCLUSIVE] != 0.0, info,
     )  # fmt: skip
 

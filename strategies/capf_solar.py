@@ -30,7 +30,7 @@ import numpy as np
 from relaysim import energy as E
 from relaysim.atmosphere import density_kgm3
 from relaysim.compiled import kernel
-from relaysim.layout import CmdField, Layout
+from relaysim.layout import CmdField, Layout, LinkField, OwnField
 from relaysim.strategy import ALTITUDE, SOC, SOLAR_W, StrategyContext
 
 from .capf import INFO_KEYS, Capf, capf_decide
@@ -100,23 +100,22 @@ def capf_solar_fused(
     relay_xy: np.ndarray,
     heading: np.ndarray,
     node_xy: np.ndarray,
-    csi: np.ndarray,
-    csi_time: np.ndarray,
-    rates: np.ndarray,
-    psi: float,
-    prev_psi: float,
+    links: np.ndarray,
+    own: np.ndarray,
     params: np.ndarray,
     info: np.ndarray,
-    energy: np.ndarray,
     command: np.ndarray,
 ) -> tuple[float, float]:
-    """The controls kernel: params in :class:`Param` order, with the policy's constants
-    (:class:`Policy`) from ``params[j]`` on, ``j = params[Param.POLICY_AT]``."""
+    """The decision kernel (relaysim.contract's packed contract, commanding speed and climb):
+    params in :class:`Param` order, with the policy's constants (:class:`Policy`) from
+    ``params[j]`` on, ``j = params[Param.POLICY_AT]``."""
     delta_min, inclusive = params[Param.DELTA_MIN], params[Param.INCLUSIVE] != 0.0
+    psi, prev_psi = own[OwnField.throughput_bps], own[OwnField.prev_throughput_bps]
     dx, dy = capf_decide(
-        relay_xy, heading, node_xy, csi, params, psi, prev_psi, delta_min, inclusive, info, Param.W0, 0
-    )
-    info[POLICY_INFO] = policy(energy, params, int(params[Param.POLICY_AT]), command)
+        relay_xy, heading, node_xy, links[LinkField.csi], params, psi, prev_psi, delta_min, inclusive, info,
+        Param.W0, 0,
+    )  # fmt: skip
+    info[POLICY_INFO] = policy(own, params, int(params[Param.POLICY_AT]), command)
     return dx, dy
 
 

@@ -64,15 +64,13 @@ def fixed_fused(
     relay_xy: np.ndarray,
     heading: np.ndarray,
     node_xy: np.ndarray,
-    csi: np.ndarray,
-    csi_time: np.ndarray,
-    rates: np.ndarray,
-    psi: float,
-    prev_psi: float,
+    links: np.ndarray,
+    own: np.ndarray,
     params: np.ndarray,
     info: np.ndarray,
+    command: np.ndarray,
 ) -> tuple[float, float]:
-    """The decision kernel (relaysim.strategy.FusedDecide): params in :class:`Param` order."""
+    """The decision kernel (relaysim.contract's packed contract): params in :class:`Param` order."""
     p = params
     dx, dy, info[Info.radial_error_m] = orbit_direction(
         relay_xy, heading, p[Param.CX], p[Param.CY], p[Param.RADIUS], p[Param.SIGN], p[Param.GAIN]

@@ -1,14 +1,15 @@
 """Binding a strategy's decision kernel to the compiled loop, after checking its contract.
 
 The compiled loop calls the kernel through a first-class function pointer of one fixed
-signature (``relaysim.engine.state.DECIDE_SIGNATURE``), stored in the run's state. So one
+signature per contract (``relaysim.contract``), stored in the run's state. So one
 compiled loop serves every strategy, nothing is generated per strategy, and the loop's cached
 machine code depends on relaysim's sources only; the kernel's own machine code is cached in its
 package's folder (:mod:`relaysim.compiled`).
 
 Before a run, :func:`bind_decision` checks what the contract needs and says in one line what to
 fix: a function compiled with ``relaysim.kernel``, defined at module level of an importable
-module, taking the eleven arguments (thirteen for a controls kernel), and compiling for their types.
+module, taking one contract's arguments (``relaysim.contract``: nine for a packed kernel, the older
+eleven or thirteen), and compiling for their types.
 """
 
 from __future__ import annotations
@@ -22,54 +23,37 @@ from numba.core.dispatcher import Dispatcher
 from numba.core.types.function_type import WrapperAddressProtocol
 from numba.experimental.function_type import _get_wrapper_address
 
-from relaysim.compiled import kernel, kernel_folder
-from relaysim.engine.state import DECIDE_CONTROLS_SIGNATURE, DECIDE_SIGNATURE
+from relaysim.compiled import kernel_folder
+from relaysim.contract import CONTROLS, PACKED, STEER, Contract, contract_of, describe, hold_steer
 from relaysim.errors import StrategyLoadError
-from relaysim.strategy import takes_controls
 
-#: The decision kernel's arguments, in order.
-DECIDE_ARGS = (
-    "time_s",
-    "relay_xy",
-    "heading",
-    "node_xy",
-    "csi",
-    "csi_time_s",
-    "rates_bps",
-    "throughput_bps",
-    "prev_throughput_bps",
-    "params",
-    "info",
-)
-#: A controls kernel's two more arguments (relaysim.strategy.FusedDecide).
-CONTROLS_ARGS = ("energy", "command")
+#: The steer kernel's arguments, in order (relaysim.contract.STEER).
+DECIDE_ARGS = STEER.args
+#: A controls kernel's two more arguments (relaysim.contract.CONTROLS).
+CONTROLS_ARGS = CONTROLS.args[len(STEER.args) :]
+#: The first contract's hold kernel, under its earlier name.
+hold_heading = hold_steer
 
 
 class BoundDecision(WrapperAddressProtocol):
-    """A decision kernel compiled for the contract, as numba's first-class function protocol
+    """A decision kernel compiled for its contract, as numba's first-class function protocol
     wants it (the address is looked up once, not at every call)."""
 
-    def __init__(self, dispatcher, address: int, sig=DECIDE_SIGNATURE) -> None:
+    def __init__(self, dispatcher, address: int, contract: Contract = STEER) -> None:
         self.dispatcher = dispatcher
         self._address = address
-        self._sig = sig
+        self.contract = contract
 
     def __wrapper_address__(self) -> int:
         return self._address
 
     def signature(self):
-        return self._sig
+        return self.contract.signature
 
     @property
     def controls(self) -> bool:
-        """Whether it takes the controls contract (energy, command) too."""
-        return self._sig is DECIDE_CONTROLS_SIGNATURE
-
-
-@kernel
-def hold_heading(t_s, relay_xy, heading, node_xy, csi, csi_time, rates, psi, prev, params, info):
-    """The decision kernel of a state whose strategy decides from Python: keep the heading."""
-    return heading[0], heading[1]
+        """Whether it takes the controls contract (energy, command)."""
+        return self.contract is CONTROLS
 
 
 def _fail(strategy: str, what: str) -> StrategyLoadError:
@@ -91,15 +75,9 @@ def check_kernel(fn, strategy: str) -> None:
         raise _fail(strategy, f"{where} is not importable ({type(exc).__name__}: {exc})") from None
     if found is not fn:
         raise _fail(strategy, f"{where} is not importable as {py.__module__}:{py.__qualname__}")
-    params = list(inspect.signature(py).parameters.values())
-    positional = [p for p in params if p.kind in (p.POSITIONAL_ONLY, p.POSITIONAL_OR_KEYWORD)]
-    arity = (len(DECIDE_ARGS), len(DECIDE_ARGS) + len(CONTROLS_ARGS))
-    if len(positional) not in arity or len(params) != len(positional):
-        raise _fail(
-            strategy,
-            f"{where} takes {len(params)} arguments; the contract is 11 positional arguments "
-            f"({', '.join(DECIDE_ARGS)}) returning (dx, dy), or 13 with ({', '.join(CONTROLS_ARGS)})",
-        )
+    if contract_of(fn) is None:
+        params = inspect.signature(py).parameters
+        raise _fail(strategy, f"{where} takes {len(params)} arguments; {describe()}")
     cache = getattr(fn, "_cache", None)
     path = getattr(cache, "cache_path", None)
     folder = kernel_folder(fn)  # None unless relaysim.kernel compiled it
@@ -112,9 +90,11 @@ def check_kernel(fn, strategy: str) -> None:
 
 
 def bind_decision(fn, strategy: str) -> BoundDecision:
-    """The kernel ``fn`` checked and compiled for the contract (one-line errors)."""
+    """The kernel ``fn`` checked and compiled for its contract (one-line errors)."""
     check_kernel(fn, strategy)
-    sig = DECIDE_CONTROLS_SIGNATURE if takes_controls(fn) else DECIDE_SIGNATURE
+    contract = contract_of(fn)
+    assert contract is not None  # check_kernel
+    sig = contract.signature
     try:
         fn.compile(sig)
         address = _get_wrapper_address(fn, sig)
@@ -126,23 +106,26 @@ def bind_decision(fn, strategy: str) -> BoundDecision:
             f"{where} does not compile for the contract's argument types "
             f"(floats and float64 arrays, returning two floats): {first}",
         ) from None
-    return BoundDecision(fn, address, sig)
+    return BoundDecision(fn, address, contract)
 
 
 @cache
+def held(contract: Contract) -> BoundDecision:
+    """``contract``'s hold kernel, bound: it fills the run state's slot of a contract the
+    strategy does not use (and the steer slot when the strategy decides from Python)."""
+    return bind_decision(contract.hold, f"hold-{contract.name}")
+
+
 def held_heading() -> BoundDecision:
-    """:func:`hold_heading`, bound (for states whose strategy decides from Python)."""
-    return bind_decision(hold_heading, "hold-heading")
+    """The steer contract's hold kernel, bound (for states whose strategy decides from Python)."""
+    return held(STEER)
 
 
-@kernel
-def hold_controls(t_s, relay_xy, heading, node_xy, csi, csi_time, rates, psi, prev, params, info, energy,
-                  command):  # fmt: skip
-    """The controls kernel of a state whose strategy has none: keep the heading (never called)."""
-    return heading[0], heading[1]
-
-
-@cache
 def held_controls() -> BoundDecision:
-    """:func:`hold_controls`, bound (fills the state's controls slot when it is unused)."""
-    return bind_decision(hold_controls, "hold-controls")
+    """The controls contract's hold kernel, bound."""
+    return held(CONTROLS)
+
+
+def held_packed() -> BoundDecision:
+    """The packed contract's hold kernel, bound."""
+    return held(PACKED)

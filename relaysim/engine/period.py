@@ -28,6 +28,7 @@ import math
 import numpy as np
 
 from relaysim.compiled import step
+from relaysim.contract import CONTROLS, N_ENERGY, N_LINK_FIELDS, PACKED
 from relaysim.energy import Z_FLOOR
 from relaysim.engine.kernels import (
     account,
@@ -46,6 +47,9 @@ from relaysim.wind import drift, record_wind, wind_now
 
 #: Where the wind columns start in a trace row, with the energy model off and on.
 WIND_AT, WIND_AT_ENERGY = wind_at(False), wind_at(True)
+
+#: The contract codes run_stretch tells apart (relaysim.contract).
+PACKED_CODE, CONTROLS_CODE = PACKED.code, CONTROLS.code
 
 
 @step
@@ -106,6 +110,8 @@ def before_decision(st, tick):
         h, d = links[LinkRow.H_TRUE], links[LinkRow.D_TRUE]
         sense_at(st.relay, st.node_block[j], st.fade_block[j], st.dz2, st.chan, h, d)
         st.true_tick = tick
+    veh = st.veh  # what the strategy sees: a packed kernel's own (relaysim.contract)
+    veh[OwnField.throughput_bps], veh[OwnField.prev_throughput_bps] = st.planned, st.prev
     return st.missing == 0, st.planned, st.prev
 
 
@@ -186,14 +192,12 @@ def expose(st):
     relay, links = st.relay, st.links
     st.obs_xy[0], st.obs_xy[1] = relay[RelaySlot.X], relay[RelaySlot.Y]
     st.obs_heading[0], st.obs_heading[1] = relay[RelaySlot.HX], relay[RelaySlot.HY]
-    node, obs_node = st.node_rep, st.obs_node
-    csi, when, rates = st.obs_csi, st.obs_time, st.obs_rates
-    for i in range(csi.shape[0]):
+    node, obs_node, obs_links = st.node_rep, st.obs_node, st.obs_links
+    for i in range(obs_links.shape[1]):
         obs_node[i, 0] = node[i, 0]
         obs_node[i, 1] = node[i, 1]
-        csi[i] = links[LinkField.csi, i]
-        when[i] = links[LinkField.csi_time_s, i]
-        rates[i] = links[LinkField.rates_bps, i]
+        for r in range(obs_links.shape[0]):  # the LinkField rows, the first of links
+            obs_links[r, i] = links[r, i]
     eobs, obs_energy = st.eobs, st.obs_energy
     for i in range(eobs.shape[0]):
         obs_energy[i] = eobs[i]
@@ -246,12 +250,16 @@ def run_stretch(st, k, k_end, skip_csi, csi_at_end):
     csi_rep, csi_time = links[LinkField.csi], links[LinkField.csi_time_s]
     rates_rep = links[LinkField.rates_bps]
     node_rep, params, info, decide = st.node_rep, st.params, st.info, st.decide
-    controls, eobs, cmd, decide_x = (
-        st.controls,
+    contract, own, cmd, decide_x, decide_p = (
+        st.contract,
         st.eobs,
         st.command,
         st.decide_x,
+        st.decide_p,
     )  # NOTE: a function first warns
+    # A packed kernel's links and own (LinkField rows, OwnField slots: whatever they hold now),
+    # a controls kernel's energy (always the first N_ENERGY of own).
+    link_fields, energy = links[:N_LINK_FIELDS], own[:N_ENERGY]
     dt_us = st.dt_us
     tick = k
     while True:
@@ -262,10 +270,14 @@ def run_stretch(st, k, k_end, skip_csi, csi_at_end):
         ready, psi, prev = before_decision(st, tick)
         dx = dy = 0.0
         if ready:
-            if controls:
+            if contract == PACKED_CODE:
+                cmd[CmdField.speed_mps] = cmd[CmdField.climb_mps] = cmd[CmdField.target_altitude_m] = np.nan
+                dx, dy = decide_p(tick * dt_us / 1e6, relay_xy, heading, node_rep, link_fields, own, params,
+                                  info, cmd)  # fmt: skip
+            elif contract == CONTROLS_CODE:
                 cmd[CmdField.speed_mps] = cmd[CmdField.climb_mps] = cmd[CmdField.target_altitude_m] = np.nan
                 dx, dy = decide_x(tick * dt_us / 1e6, relay_xy, heading, node_rep, csi_rep, csi_time,
-                                  rates_rep, psi, prev, params, info, eobs, cmd)  # fmt: skip
+                                  rates_rep, psi, prev, params, info, energy, cmd)  # fmt: skip
             else:
                 dx, dy = decide(tick * dt_us / 1e6, relay_xy, heading, node_rep, csi_rep, csi_time,
                                 rates_rep, psi, prev, params, info)  # fmt: skip

@@ -194,7 +194,7 @@ class PythonDecisions:
             return k_end
         world = self.world
         # Copies of the state, refreshed by the steps: what the strategy writes into them is lost.
-        relay_xy, heading, node_rep, csi_rep, csi_time, rates_rep, energy = observation_arrays(st)
+        relay_xy, heading, node_rep, csi_rep, csi_time, rates_rep, energy, links = observation_arrays(st)
         decide, post_pre = self.strategy.decide, self._post_pre
         dt_us, every, name = world.dt_us, world.scenario.record.every_periods, self.name
         new_observation = tuple.__new__  # NOTE: skips NamedTuple.__new__'s Python frame
@@ -213,7 +213,7 @@ class PythonDecisions:
                         new_observation(
                             Observation,
                             (k_, t_s, relay_xy, heading, node_rep, csi_rep, csi_time, rates_rep, psi, prev,
-                             energy),
+                             energy, links),
                         )
                     )  # fmt: skip
                     h = decision.heading if type(decision) is Decision else None

@@ -19,7 +19,8 @@ from numba import types
 from numba.experimental import structref
 
 from relaysim.compiled import step
-from relaysim.layout import VEH_CMD, VEH_SLOTS, FloatConst, IntConst
+from relaysim.contract import CONTROLS, N_LINK_FIELDS, PACKED, STEER
+from relaysim.layout import VEH_CMD, VEH_SLOTS, FloatConst, IntConst, LinkField
 
 #: ``status`` after a stretch: every period ran, the decision of the last one was invalid, or
 #: the relay fell below its floor altitude in the last one (the run ends, results kept).
@@ -28,13 +29,9 @@ OK, INVALID_HEADING, RELAY_LOST = 0, 1, 2
 f8, i8, b1 = types.float64, types.int64, types.boolean
 _v, _m, _c = f8[::1], f8[:, ::1], f8[:, :, ::1]
 
-#: The decision kernel contract (see relaysim.strategy.FusedDecide):
-#: (time_s, relay_xy, heading, node_xy, csi, csi_time_s, rates_bps, throughput_bps,
-#:  prev_throughput_bps, params, info) -> (dx, dy)
-DECIDE_SIGNATURE = types.UniTuple(f8, 2)(f8, _v, _v, _m, _v, _v, _v, f8, f8, _v, _v)
-#: The contract of a kernel that also reads the relay's energy state and may command speed and
-#: climb: DECIDE_SIGNATURE's arguments, then (energy, command) -> (dx, dy).
-DECIDE_CONTROLS_SIGNATURE = types.UniTuple(f8, 2)(f8, _v, _v, _m, _v, _v, _v, f8, f8, _v, _v, _v, _v)
+#: The decision kernels' signatures, one per contract (relaysim.contract: steer, controls, packed).
+DECIDE_SIGNATURE, DECIDE_CONTROLS_SIGNATURE = STEER.signature, CONTROLS.signature
+DECIDE_PACKED_SIGNATURE = PACKED.signature
 
 FIELDS = (
     # Constants of the run.
@@ -49,13 +46,13 @@ FIELDS = (
     ("chan", _v),  # channel parameters [snr_ref, d_ref_m, alpha, range_m]
     ("table", _m),  # rate table: row 0 lower bounds, row 1 rates
     ("energy_on", b1),  # the energy model flies the relay (else: constant speed and altitude)
-    ("controls", b1),  # the decision kernel takes (energy, command) too: decide_x, not decide
+    ("contract", i8),  # the decision kernel's contract code (relaysim.contract): decide, decide_x or decide_p
     ("info_offset", i8),  # trace column of the first info value
     ("node_alt", _v),  # altitude of each node (dz2 follows the relay's altitude)
     ("econst", _v),  # energy constants (relaysim.energy.pack)
     ("veh", _v),  # VEH_SLOTS: OwnField, then VehSlot, then CmdField (relaysim.layout)
     ("command", _v),  # veh[VEH_CMD:]: this period's speed / climb / target commands (nan: hold)
-    ("eobs", _v),  # veh[:N_OWN]: what a strategy sees of it (relaysim.layout.OwnField)
+    ("eobs", _v),  # veh[:N_OWN]: what a strategy sees of it (OwnField: a packed kernel's own)
     # The relay and the links.
     ("relay", _v),  # RelaySlot
     ("links", _m),  # LINK_ROWS x (n+1): LinkField, then LinkRow
@@ -92,12 +89,14 @@ FIELDS = (
     # The decision kernel (fused mode) and its arrays.
     ("decide", types.FunctionType(DECIDE_SIGNATURE)),
     ("decide_x", types.FunctionType(DECIDE_CONTROLS_SIGNATURE)),
+    ("decide_p", types.FunctionType(DECIDE_PACKED_SIGNATURE)),
     ("params", _v),
     ("info", _v),  # the strategy's diagnostics of the latest decision
     # What a Python strategy is handed (event mode): copies, so it cannot write into the state.
     ("obs_xy", _v),  # relay position
     ("obs_heading", _v),
     ("obs_node", _m),  # reported node positions
+    ("obs_links", _m),  # (N_LINK_FIELDS, n+1): the LinkField rows; obs_csi .. obs_rates are rows of it
     ("obs_csi", _v),
     ("obs_time", _v),  # when each report was measured
     ("obs_rates", _v),
@@ -138,17 +137,17 @@ RUN_STATE = RunStateType(list(FIELDS))
 def _new_state(
     ints, floats, dz2, chan, table, relay, links, node_rep, meas_tick, meas_csi, meas_d, meas_xy,
     meas_recv, decide, params, info, trace_out, links_out, node_block, fade_block, gain_block,
-    recv_block, node_alt, econst, veh, eobs, decide_x,
+    recv_block, node_alt, econst, veh, eobs, decide_x, decide_p,
 ):  # fmt: skip
     st = structref.new(RUN_STATE)
     st.dt_us, st.csi_period_us = ints[IntConst.DT_US], ints[IntConst.CSI_PERIOD_US]
     st.latency_us, st.every = ints[IntConst.LATENCY_US], ints[IntConst.EVERY]
-    st.energy_on, st.controls = ints[IntConst.ENERGY_ON] != 0, ints[IntConst.CONTROLS] != 0
+    st.energy_on, st.contract = ints[IntConst.ENERGY_ON] != 0, ints[IntConst.CONTRACT]
     st.info_offset = ints[IntConst.INFO_AT]
     st.node_alt, st.econst, st.veh, st.eobs = node_alt, econst, veh, eobs
     st.command = veh[VEH_CMD:VEH_SLOTS]
     st.obs_energy = eobs.copy()
-    st.decide_x = decide_x
+    st.decide_x, st.decide_p = decide_x, decide_p
     st.max_turn_rad, st.step_m = floats[FloatConst.MAX_TURN], floats[FloatConst.STEP_M]
     st.range_m = floats[FloatConst.RANGE_M]
     st.dz2, st.chan, st.table = dz2, chan, table
@@ -169,7 +168,10 @@ def _new_state(
     st.rows, st.trace_out, st.links_out = 0, trace_out, links_out
     n = dz2.shape[0]
     st.obs_xy, st.obs_heading, st.obs_node = np.empty(2), np.empty(2), np.empty((n, 2))
-    st.obs_csi, st.obs_time, st.obs_rates = np.empty(n), np.empty(n), np.empty(n)
+    obs_links = np.empty((N_LINK_FIELDS, n))
+    st.obs_links = obs_links
+    st.obs_csi, st.obs_time = obs_links[LinkField.csi], obs_links[LinkField.csi_time_s]
+    st.obs_rates = obs_links[LinkField.rates_bps]
     st.wind_on, st.wind, st.wind_times, st.wind_levels = False, np.zeros(0), np.zeros(0), np.zeros((0, 0, 0))
     st.gust_us, st.gust_first, st.gust_block = 1, 0, np.zeros((0, 0))
     st.west_us, st.west_first, st.west_block = 1, 0, np.zeros((0, 0))
@@ -197,6 +199,7 @@ def new_state(
     veh: np.ndarray,
     eobs: np.ndarray,
     decide_x,
+    decide_p,
 ) -> RunState:
     """A run's state: ``ints`` in :class:`~relaysim.layout.IntConst` order, ``floats`` in
     :class:`~relaysim.layout.FloatConst` order; ``measured`` =
@@ -227,6 +230,7 @@ def new_state(
         veh,
         eobs,
         decide_x,
+        decide_p,
     )
 
 
@@ -276,8 +280,10 @@ def stretch_result(st):
 @step
 def observation_arrays(st):
     """The arrays a Python strategy is handed, (relay_xy, heading, node_xy, csi, csi_time_s,
-    rates_bps, energy): copies of the state, refreshed by the event-mode steps every period."""
-    return st.obs_xy, st.obs_heading, st.obs_node, st.obs_csi, st.obs_time, st.obs_rates, st.obs_energy
+    rates_bps, energy, links): copies of the state, refreshed by the event-mode steps every
+    period (csi, csi_time_s and rates_bps are rows of links)."""
+    return (st.obs_xy, st.obs_heading, st.obs_node, st.obs_csi, st.obs_time, st.obs_rates, st.obs_energy,
+            st.obs_links)  # fmt: skip
 
 
 @step

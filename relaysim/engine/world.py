@@ -15,7 +15,8 @@ import numpy as np
 
 from relaysim import energy, mobility
 from relaysim.channel import ChannelModel, FadingStream, link_csi
-from relaysim.engine.decision import held_controls, held_heading
+from relaysim.contract import CONTRACTS, CONTROLS, PACKED, STEER
+from relaysim.engine.decision import held
 from relaysim.engine.state import new_state, set_block, set_wind, set_wind_block
 from relaysim.layout import (
     LINK_NAN_ROWS,
@@ -134,7 +135,7 @@ class World:
 
     def __init__(self, scenario: Scenario, *, decide=None, params=None, info_size: int = 0,
                  rows_capacity: int = 1024) -> None:  # fmt: skip
-        """``decide``: the strategy's bound decision kernel (fused mode), either contract."""
+        """``decide``: the strategy's bound decision kernel (fused mode), any contract."""
         s = scenario
         self.scenario = s
         self.n_links = n = len(s.mission_uavs) + 1
@@ -207,8 +208,9 @@ class World:
             self.veh[OwnField.sun_elevation_deg] = math.degrees(math.asin(min(1.0, max(-1.0, up))))
         self.info = np.full(info_size, np.nan)
         self.trace_out, self.links_out = self.trace_buffers(info_size)
-        decide = held_heading() if decide is None else decide
-        controls = decide.controls
+        decide = held(STEER) if decide is None else decide
+        # One kernel slot per contract (relaysim.contract): the strategy's, the others hold.
+        slot = {c: decide if c is decide.contract else held(c) for c in CONTRACTS}
         self.state = new_state(
             ints=constants(
                 IntConst,
@@ -218,7 +220,7 @@ class World:
                 LATENCY_US=self.latency_us,
                 EVERY=s.record.every_periods,
                 ENERGY_ON=int(self.energy_on),
-                CONTROLS=int(controls),
+                CONTRACT=decide.contract.code,
                 INFO_AT=len(self.trace_columns),
             ),
             floats=constants(
@@ -235,7 +237,7 @@ class World:
             links=self.links,
             node_rep=self.node_rep,
             measured=self.measured,
-            decide=held_heading() if controls else decide,
+            decide=slot[STEER],
             params=np.zeros(0) if params is None else params,
             info=self.info,
             trace_out=self.trace_out,
@@ -244,7 +246,8 @@ class World:
             econst=self.econst,
             veh=self.veh,
             eobs=self.eobs,
-            decide_x=decide if controls else held_controls(),
+            decide_x=slot[CONTROLS],
+            decide_p=slot[PACKED],
         )
         if self.wind_on:
             self._fly_in_wind(s)
