@@ -14,6 +14,7 @@ dispatch on read-only arrays is an order of magnitude slower.
 from __future__ import annotations
 
 import math
+import operator
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from types import MappingProxyType
@@ -274,15 +275,15 @@ class KernelStrategy:
         self._entry: Any = None  # the kernel compiled for the contract's types, without dispatch
         self._seen: tuple = ()  # the observation's arrays the entry point was checked for
         self._arrays: tuple = ()  # the kernel's array arguments made from them (the same arrays)
+        self._commanded = True  # the latest call may have left commands in self._command
 
     def decide(self, obs: Observation) -> Decision:
         # NOTE: the engine passes the same buffers every period; calling the compiled entry point
         # for their (checked) types skips about a microsecond of numba's dispatch. Other
         # observations go through relaysim.contract.call_kernel, which makes what is missing.
         c, seen, cmd = self._contract, self._seen, self._command
-        xy, h, node = obs.relay_xy, obs.heading, obs.node_xy
         if c is PACKED:
-            links, own = obs.links, obs.energy
+            t, xy, h, node, own, links = _PACKED_FIELDS(obs)
             if (
                 seen
                 and xy is seen[0]
@@ -291,11 +292,21 @@ class KernelStrategy:
                 and links is seen[3]
                 and own is seen[4]
             ):
-                cmd[0] = cmd[1] = cmd[2] = math.nan
-                dx, dy = self._entry(obs.time_s, xy, h, node, links, own, self._params, self._info.array, cmd)
+                if self._commanded:  # NOTE: else the commands are nan already (saves 0.1 µs)
+                    cmd[0] = cmd[1] = cmd[2] = math.nan
+                dx, dy = self._entry(t, xy, h, node, links, own, self._params, self._info.array, cmd)
             else:
                 dx, dy = self._slow(obs, (xy, h, node, links, own))
-        elif (
+            v, vz, z = cmd.tolist()
+            if v != v and vz != vz and z != z:  # nan: hold (the common case, no commands)
+                self._commanded = False
+                return Decision((dx, dy), self._info)
+            self._commanded = True
+            return Decision(
+                (dx, dy), self._info, None if v != v else v, None if vz != vz else vz, None if z != z else z
+            )
+        xy, h, node = obs.relay_xy, obs.heading, obs.node_xy
+        if (
             seen
             and xy is seen[0]
             and h is seen[1]
@@ -328,6 +339,7 @@ class KernelStrategy:
         """The decision through relaysim.contract.call_kernel; remembers ``seen`` (the
         observation's arrays) for the fast path when the kernel takes them as they are."""
         arrays, as_they_are = kernel_arrays(self._contract, obs)
+        self._commanded = True  # call_kernel sets them to nan first
         out = call_kernel(
             self._contract, self._kernel, obs, self._params, self._info.array, self._command, arrays
         )
@@ -337,6 +349,10 @@ class KernelStrategy:
 
     def fused(self) -> FusedDecide:
         return FusedDecide(type(self).kernel, self._params, self._info)
+
+
+#: (time_s, relay_xy, heading, node_xy, energy, links) of an Observation, in one call.
+_PACKED_FIELDS = operator.attrgetter("time_s", "relay_xy", "heading", "node_xy", "energy", "links")
 
 
 def takes_controls(kernel) -> bool:
