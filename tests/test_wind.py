@@ -390,7 +390,10 @@ def test_an_absent_wind_keeps_every_model_hash():
     for name in bundled_scenarios():
         s = load_scenario(find_scenario(name))
         doc = s.model_dump(mode="json")
-        assert doc["wind"] is None
+        if name.endswith("-wind"):  # the bundled scenarios in wind (paper-s2-wind, ...)
+            assert doc["wind"] is not None, name
+            continue
+        assert doc["wind"] is None, name
         before = {k: v for k, v in doc.items() if k != "wind"}  # the document before wind existed
         assert identity.model_hash(doc) == identity.model_hash(before), name
         assert identity.config_hash(doc, s.strategy) == identity.config_hash(before, s.strategy), name
