@@ -131,6 +131,31 @@ def time_reference(
     return out
 
 
+#: The wind bench's cases (``--set`` overrides on paper-s2): still air, the mid-latitude winter
+#: median (19 m/s, constant) and that with Loon's gusts (the defaults of ``wind.gusts``), as
+#: paper-s2-wind flies.
+WIND_CASES = (
+    ("wind off", ()),
+    ("constant wind", ("wind={preset: midlat-winter-median}",)),
+    ("constant wind + gusts", ("wind={preset: midlat-winter-median, gusts: {}}",)),
+)
+
+
+def time_wind(scenario: str, periods: int, rounds: int, every: int, progress=None) -> dict[str, list[float]]:
+    """Nanoseconds per period of fused capf (whole runs, as :func:`time_runs`) in each of
+    :data:`WIND_CASES`, ``rounds`` times each, alternating (off, constant, gusts, off, ...) so
+    that the machine's drift falls on all three alike."""
+    out: dict[str, list[float]] = {label: [] for label, _ in WIND_CASES}
+    for _ in range(rounds):
+        for label, overrides in WIND_CASES:
+            out[label] += time_runs(
+                scenario, "capf", "fused", periods, 1, every, None, overrides
+            ).ns_per_period
+        if progress is not None:
+            progress()
+    return out
+
+
 _CHILD = """
 import resource, sys, time
 started = time.perf_counter()

@@ -684,6 +684,12 @@ def strategies():
     help="Also time fused capf on solar-24h-summer with the energy model on and off.",
 )
 @click.option(
+    "--wind/--no-wind",
+    default=True,
+    show_default=True,
+    help="Also time fused capf on paper-s2 with wind off, a constant wind, and that with gusts.",
+)
+@click.option(
     "--reference/--no-reference",
     default=True,
     show_default=True,
@@ -704,6 +710,7 @@ def bench(
     memory_periods,
     gym_steps,
     energy,
+    wind,
     reference,
 ):
     """Time the control loop: ns per control period, event and fused mode, the floor, and fused
@@ -763,6 +770,8 @@ def bench(
         _bench_reference(scenario, 10 * periods, repeat, every)
     if energy:
         _bench_energy(10 * periods, repeat, every)
+    if wind:
+        _bench_wind(10 * periods, repeat, every)
     if full:
         from relaysim.loading import find_scenario, load_scenario
 
@@ -877,6 +886,29 @@ def _bench_energy(periods: int, repeat: int, every: int) -> None:
         t.add_row(label, f"{f:,.0f}", f"{fl:,.0f}")
     (f0, l0), (f1, l1) = med["energy off"], med["energy on"]
     t.add_row("on / off", f"{f1 / f0:.2f}x", f"{l1 / l0:.2f}x")
+    Console(width=max(out.width, 100)).print(t)
+
+
+def _bench_wind(periods: int, repeat: int, every: int) -> None:
+    """The cost of wind: fused capf on paper-s2 with wind off, a constant wind and a constant
+    wind with gusts (relaysim.bench.WIND_CASES), alternating; medians and the ratios to off."""
+    from relaysim.bench import WIND_CASES, time_wind
+
+    scenario = "paper-s2"
+    rounds = max(repeat, 5)
+    with Progress(TextColumn("wind"), BarColumn(), MofNCompleteColumn(), console=err, transient=True) as bar:
+        task = bar.add_task("", total=rounds)
+        ns = time_wind(scenario, periods, rounds, every, lambda: bar.advance(task))
+    med = {k: statistics.median(v) for k, v in ns.items()}
+    t = Table(title=f"wind: capf fused on {scenario}, {periods:,} periods, median of {rounds}, alternating")
+    t.caption = "gusts / off: target <= 1.15x (issue 17); ratios from this one run"
+    t.add_column("")
+    t.add_column("fused ns", justify="right")
+    for label, _ in WIND_CASES:
+        t.add_row(label, f"{med[label]:,.0f}")
+    off = med["wind off"]
+    t.add_row("constant / off", f"{med['constant wind'] / off:.2f}x")
+    t.add_row("gusts / off", f"{med['constant wind + gusts'] / off:.2f}x")
     Console(width=max(out.width, 100)).print(t)
 
 

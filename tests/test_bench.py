@@ -1,4 +1,4 @@
-"""``relaysim bench``: the independent reference's table (relaysim/reference.py)."""
+"""``relaysim bench``: the independent reference's table (relaysim/reference.py) and the wind table."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ from relaysim.cli import cli
 
 
 def bench(*args):
-    base = ["bench", "--periods", "1000", "--repeat", "1", "--no-energy", *args]
+    base = ["bench", "--periods", "1000", "--repeat", "1", "--no-energy", "--no-wind", *args]
     result = CliRunner().invoke(cli, base)
     assert result.exit_code == 0, result.output
     return result.output
@@ -44,3 +44,24 @@ def test_bench_says_when_the_reference_cannot_model_the_scenario():
 def test_no_reference():
     out = bench("--scenario", "default", "--strategies", "fixed", "--no-reference")
     assert "independent reference" not in out
+
+
+def test_bench_times_fused_capf_in_wind():
+    out = bench("--scenario", "default", "--strategies", "fixed", "--no-reference", "--wind")
+    text = " ".join(out.split())
+    assert "wind: capf fused on paper-s2, 10,000 periods, median of 5, alternating" in text
+    ns = {}
+    for label in ("wind off", "constant wind", "constant wind + gusts"):
+        m = re.search(r"│ " + re.escape(label) + r"\s*│\s*([\d,]+)", out)
+        assert m, label
+        ns[label] = float(m.group(1).replace(",", ""))
+        assert ns[label] > 0
+    for label, case in (("constant / off", "constant wind"), ("gusts / off", "constant wind + gusts")):
+        ratio = float(re.search(re.escape(label) + r"\s*│\s*([\d.]+)x", out).group(1))
+        assert abs(ratio - ns[case] / ns["wind off"]) < 0.01  # the ratio of the medians shown
+    assert "target <= 1.15x" in text
+
+
+def test_no_wind():
+    out = bench("--scenario", "default", "--strategies", "fixed", "--no-reference")
+    assert "wind: capf fused" not in " ".join(out.split())
