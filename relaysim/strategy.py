@@ -283,7 +283,10 @@ class KernelStrategy:
         # observations go through relaysim.contract.call_kernel, which makes what is missing.
         c, seen, cmd = self._contract, self._seen, self._command
         if c is PACKED:
-            t, xy, h, node, own, links = _PACKED_FIELDS(obs)
+            # NOTE: by position when it is exactly an Observation (an itemgetter is about 60 ns
+            # cheaper than the attrgetter a subclass or a look-alike goes through).
+            get = _PACKED_ITEMS if type(obs) is Observation else _PACKED_FIELDS
+            t, xy, h, node, own, links = get(obs)
             if (
                 seen
                 and xy is seen[0]
@@ -300,7 +303,7 @@ class KernelStrategy:
             v, vz, z = cmd.tolist()
             if v != v and vz != vz and z != z:  # nan: hold (the common case, no commands)
                 self._commanded = False
-                return Decision((dx, dy), self._info)
+                return _new(Decision, ((dx, dy), self._info, None, None, None))  # NOTE: no __new__ frame
             self._commanded = True
             return Decision(
                 (dx, dy), self._info, None if v != v else v, None if vz != vz else vz, None if z != z else z
@@ -319,7 +322,7 @@ class KernelStrategy:
             if c is STEER:
                 dx, dy = self._entry(obs.time_s, xy, h, node, a[3], a[4], a[5], obs.throughput_bps,
                                      obs.prev_throughput_bps, self._params, self._info.array)  # fmt: skip
-                return Decision((dx, dy), self._info)
+                return _new(Decision, ((dx, dy), self._info, None, None, None))
             cmd[0] = cmd[1] = cmd[2] = math.nan
             dx, dy = self._entry(obs.time_s, xy, h, node, a[3], a[4], a[5], obs.throughput_bps,
                                  obs.prev_throughput_bps, self._params, self._info.array, a[6],
@@ -351,8 +354,13 @@ class KernelStrategy:
         return FusedDecide(type(self).kernel, self._params, self._info)
 
 
-#: (time_s, relay_xy, heading, node_xy, energy, links) of an Observation, in one call.
-_PACKED_FIELDS = operator.attrgetter("time_s", "relay_xy", "heading", "node_xy", "energy", "links")
+#: (time_s, relay_xy, heading, node_xy, energy, links) of an Observation, in one call: by name,
+#: and by position for exactly an Observation (positions from its fields, so they cannot drift).
+_PACKED_NAMES = ("time_s", "relay_xy", "heading", "node_xy", "energy", "links")
+_PACKED_FIELDS = operator.attrgetter(*_PACKED_NAMES)
+_PACKED_ITEMS = operator.itemgetter(*(Observation._fields.index(n) for n in _PACKED_NAMES))
+#: tuple.__new__: a Decision without NamedTuple.__new__'s Python frame (about 100 ns).
+_new = tuple.__new__
 
 
 def takes_controls(kernel) -> bool:

@@ -216,15 +216,17 @@ class PythonDecisions:
                              energy, links),
                         )
                     )  # fmt: skip
-                    h = decision.heading if type(decision) is Decision else None
+                    if type(decision) is not Decision:
+                        _direction(decision)  # raises, saying what it got
+                    h, info, v_cmd, vz_cmd, z_cmd = decision  # NOTE: one unpack, not five look-ups
                     if type(h) is tuple and len(h) == 2:
-                        dx, dy = float(h[0]), float(h[1])
+                        dx, dy = h
+                        if type(dx) is not float or type(dy) is not float:
+                            dx, dy = float(dx), float(dy)
                     else:
                         dx, dy = _direction(decision)
-                    _, _, v_cmd, vz_cmd, z_cmd = decision
                     if v_cmd is not None or vz_cmd is not None or z_cmd is not None:
                         speed, climb, target = _commands(v_cmd, vz_cmd, z_cmd)
-                    info = decision.info
                     if self.first_info is None:
                         self.first_info = info
                         self.on_first_decision(_info_keys(info))
