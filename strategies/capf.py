@@ -6,6 +6,12 @@ the throughput fell (``psi_k < psi_k-1``); otherwise it compares the included an
 (eq. 11) between its heading and ``f_sum`` with ``delta_min`` (half the maximum turning angle
 per control period, footnote 2): ``delta_k >= delta_min`` (Algorithm 1, line 9; the prose says
 ``>``, selectable with ``angle_rule``) turns to ``f_sum``, else it keeps its heading.
+
+In wind (docs/planners.md, "In wind"; not in the paper) the direction is a *ground* track: the
+flight direction ``f_k`` the rule compares and keeps is the relay's ground course ``v h + w``
+(airspeed, air-relative heading, the wind estimate), and the direction decided is turned into
+the air-relative heading that flies it (``fixed.ground_track``, the wind triangle). In still air
+(an estimate of exactly 0.0) both are the heading and the direction exactly, untouched.
 """
 
 from __future__ import annotations
@@ -19,6 +25,8 @@ import numpy as np
 from relaysim.compiled import kernel
 from relaysim.layout import Layout, LinkField, OwnField
 from relaysim.strategy import KernelStrategy, StrategyContext
+
+from .fixed import ground_course, ground_track
 
 #: Codes recorded as ``info.rule``: which branch of Algorithm 1 decided.
 RULE_THROUGHPUT_FELL = 0  # psi_k < psi_k-1: follow f_sum (line 6)
@@ -121,16 +129,22 @@ def capf_decide(
     info: np.ndarray,
     w0: int = 0,
     i0: int = 0,
+    wind_e: float = 0.0,
+    wind_n: float = 0.0,
+    speed: float = math.nan,
 ) -> tuple[float, float]:
     """One CAPF decision: synthetic force (eq. 8) then the decision rule. The weights are
     ``weights[w0:]``; writes the rule code and delta_k into ``info[i0:]`` (:class:`Info`)
     (offsets rather than slices: a slice per period costs reference counting in compiled code).
-    Returns the direction."""
+    Returns the heading to fly: in the wind estimate ``(wind_e, wind_n)`` at airspeed ``speed``
+    the rule works on the ground course and the direction it decides is the ground track
+    (module docstring); in still air the direction itself."""
+    hx, hy = ground_course(heading[0], heading[1], wind_e, wind_n, speed)
     fx, fy = synthetic_force(relay_xy[0], relay_xy[1], node_xy, csi, weights, w0)
-    dx, dy, delta, rule = capf_rule(heading[0], heading[1], fx, fy, psi, prev_psi, delta_min, inclusive)
+    dx, dy, delta, rule = capf_rule(hx, hy, fx, fy, psi, prev_psi, delta_min, inclusive)
     info[i0 + Info.rule] = rule
     info[i0 + Info.delta_rad] = delta
-    return dx, dy
+    return ground_track(dx, dy, wind_e, wind_n, speed)
 
 
 @kernel
@@ -150,7 +164,7 @@ def capf_fused(
     psi, prev_psi = own[OwnField.throughput_bps], own[OwnField.prev_throughput_bps]
     return capf_decide(
         relay_xy, heading, node_xy, links[LinkField.csi], params, psi, prev_psi, delta_min, inclusive, info,
-        Param.W0, 0,
+        Param.W0, 0, own[OwnField.wind_east_mps], own[OwnField.wind_north_mps], own[OwnField.speed_mps],
     )  # fmt: skip
 
 

@@ -4,7 +4,8 @@ Every control period the weights are recomputed from the reported CSI h_i and ra
 ``I = argmax_i ln(C_i / h_i)``, ``w_I = 1`` and ``w_i = (h_i C_I) / (h_I C_i)`` (eq. 14); then
 the CAPF force and decision rule of Algorithm 1 run with those weights. Guards (not in the paper):
 a link with ``C_i = 0`` has ``ln(C_i/h_i) = -inf`` and weight ``max_weight``; if every rate is 0
-all weights are 1. The weights are recorded each period as ``info.w_<i>``.
+all weights are 1. The weights are recorded each period as ``info.w_<i>``. In wind the
+direction is a ground track, as for CAPF (``capf.capf_decide``; docs/planners.md, "In wind").
 """
 
 from __future__ import annotations
@@ -71,12 +72,20 @@ def game_decide(
     delta_min: float,
     inclusive: bool,
     info: np.ndarray,
+    wind_e: float = 0.0,
+    wind_n: float = 0.0,
+    speed: float = math.nan,
 ) -> tuple[float, float]:
     """Algorithm 2: eq. 14 weights into ``info[:n]`` (n links), then the CAPF decision with them
-    (``info[n:]``: rule, delta_k), and I in ``info[n + BEST_LINK]``. Returns the direction."""
+    (``info[n:]``: rule, delta_k), and I in ``info[n + BEST_LINK]``. Returns the heading (in the
+    wind estimate ``(wind_e, wind_n)`` at airspeed ``speed``, the one that flies the direction
+    over the ground)."""
     n = csi.shape[0]
     info[n + BEST_LINK] = game_weights(csi, rates, max_weight, info)
-    return capf_decide(relay_xy, heading, node_xy, csi, info, psi, prev_psi, delta_min, inclusive, info, 0, n)
+    return capf_decide(
+        relay_xy, heading, node_xy, csi, info, psi, prev_psi, delta_min, inclusive, info, 0, n,
+        wind_e, wind_n, speed,
+    )  # fmt: skip
 
 
 @kernel
@@ -96,7 +105,8 @@ def game_fused(
     return game_decide(
         relay_xy, heading, node_xy, links[LinkField.csi], links[LinkField.rates_bps], p[Param.MAX_WEIGHT],
         own[OwnField.throughput_bps], own[OwnField.prev_throughput_bps], p[Param.DELTA_MIN],
-        p[Param.INCLUSIVE] != 0.0, info,
+        p[Param.INCLUSIVE] != 0.0, info, own[OwnField.wind_east_mps], own[OwnField.wind_north_mps],
+        own[OwnField.speed_mps],
     )  # fmt: skip
 
 

@@ -10,11 +10,13 @@ with ``h_i`` the channel model's predicted CSI (the relay at the scenario's star
 the energy model on the relay's altitude is not known in advance) and ``C`` the rate table (0
 beyond range D), and
 then flies there from the scenario's start under the same kinematics as every strategy and
-orbits it like ``fixed``. The search: a coarse grid over the box that holds every node's path
-(and the start), then Nelder-Mead (scipy) from the best few grid points on J plus a small
+orbits it like ``fixed`` (in wind, over the ground: ``fixed``'s wind-corrected heading; J is the
+channel's, which the wind does not change). The search: a coarse grid over the box that holds
+every node's path (and the start), then Nelder-Mead (scipy) from the best few grid points on J plus a small
 continuous tie-breaker (J is piecewise constant). The transit to the centre is not in J; the
 predicted J and the centre go into the run summary (``strategy_center_x_m``, ``strategy_center_y_m``,
-``strategy_predicted_bps``).
+``strategy_predicted_bps``), with ``fixed``'s mean distance from the orbit circle
+(``strategy_station_error_m``, the transit included).
 
 It answers "how good is the best orbit you could have parked, had you known the future?": an
 upper reference for static placements, against which a planner's gain means tracking, not
@@ -132,4 +134,9 @@ class StaticBest(FixedCruise):
         return (float(best_q[0]), float(best_q[1])), value
 
     def summary(self) -> dict[str, float]:
-        return {"center_x_m": self.center[0], "center_y_m": self.center[1], "predicted_bps": self.predicted}
+        return {
+            "center_x_m": self.center[0],
+            "center_y_m": self.center[1],
+            "predicted_bps": self.predicted,
+            **super().summary(),
+        }
