@@ -67,8 +67,8 @@ def test_run_help_names_the_wind_scenarios():
 
 def test_the_wind_sweep_plans_what_the_page_says():
     # docs/reproduction.md, "Wind": 4 strategies x 3 paired seeds x (still air + 6 speeds x 2
-    # directions along x) = 156 runs of paper-s2 at 3e6 control periods (30,000 s), the mean
-    # wind only, the trace kept one period in 1000.
+    # directions along x) = 156 runs of paper-s2 at its full length (6e6 control periods of
+    # 10 ms, 60,000 s), the mean wind only, the trace kept one period in 1000.
     runs = plan_sweep(ROOT / "scenarios/reproduce/wind.yaml")
     assert len(runs) == 4 * 3 * 13 == 156
     assert {r.strategy for r in runs} == {"fixed", "capf", "capf-game", "static-best"}
@@ -79,8 +79,8 @@ def test_the_wind_sweep_plans_what_the_page_says():
     for r in runs:
         planned = json.loads(r.scenario_json)
         differ = {k for k in planned if planned[k] != base[k]} - {"name", "description"}
-        assert differ == {"wind", "duration", "record"}
-        assert planned["duration"]["control_periods"] == 3_000_000
+        assert differ == {"wind", "record"}
+        assert planned["duration"]["control_periods"] * planned["control_period_s"] == 60_000
         assert planned["record"]["every_periods"] == 1000
         assert planned["wind"]["mean_mps"] == list(map(float, r.point["wind.mean_mps"]))
         assert planned["wind"]["gusts"] is None and planned["wind"]["estimate_error"] is None

@@ -43,6 +43,8 @@ BASELINE = "fixed"
 #: The two directions: the ground station is at the origin and the mission UAVs at x = 330-380 km,
 #: so a wind towards +x (east) blows from the GS towards the UAVs.
 TOWARD_UAVS, TOWARD_GS = "towards the UAVs (+x)", "towards the GS (-x)"
+#: paper-s2's relay airspeed (relay.speed_mps), drawn on the figure.
+AIRSPEED_MPS = 25.0
 STATION_KEYS = ("strategy_station_error_m", "station_error_m")
 
 
@@ -191,9 +193,9 @@ def figure(points: pd.DataFrame, path: str, note: str = "") -> None:
             high = (p["high"] - p["mean"]).fillna(0.0)
             x = p.speed + 0.25 * (n - 1.5)  # side by side, so that equal points stay visible
             ax.errorbar(x, p["mean"], yerr=[low, high], marker="os^D"[n], ms=4, capsize=2, ls=style, label=st)
-        ax.axvline(25.0, color="grey", lw=0.8, ls=":")
+        ax.axvline(AIRSPEED_MPS, color="0.6", lw=5, alpha=0.3)
         ax.set_title(f"wind {d}")
-        ax.set_xlabel("wind speed (m/s); dotted: the relay's airspeed")
+        ax.set_xlabel(f"wind speed (m/s); grey: the relay's airspeed, {AIRSPEED_MPS:g} m/s")
         ax.grid(alpha=0.3)
     axes[0].set_ylabel("mean psi (bit/s)")
     axes[0].legend(fontsize=8)
