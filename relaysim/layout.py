@@ -306,7 +306,10 @@ class WindSlot(Layout):
     """Private: slots of the run's wind state (``RunState.wind``, docs/model.md, "Wind"): the
     true wind of the current period and the relay's estimate of it, the mean cached for the
     altitude ``Z_AT`` (a mean constant in time), the control period (s), the ground speed of the
-    latest period, and the run's sums: time with the wind at least the airspeed, ground speed."""
+    latest period, the run's sums: time with the wind at least the airspeed, ground speed, and
+    what lets a period whose wind cannot have changed skip it (relaysim.wind.wind_held):
+    ``SPEED`` ``|(E, N)|``, the absolute gust and estimate-error sample indices ``G_AT``,
+    ``R_AT`` the wind was made from and ``STEADY`` (1.0: the mean is constant in time)."""
 
     E = auto()
     N = auto()
@@ -319,6 +322,10 @@ class WindSlot(Layout):
     GROUND = auto()
     T_OVER = auto()
     GROUND_SUM = auto()
+    SPEED = auto()
+    G_AT = auto()
+    R_AT = auto()
+    STEADY = auto()
 
 
 # What compiled steps return ----------------------------------------------------------------

@@ -354,13 +354,23 @@ NO_STEP_US = 2**62
 
 
 @kernel
-def wind_now(w: np.ndarray, times: np.ndarray, levels: np.ndarray, gust: np.ndarray, g: int,
-             err: np.ndarray, r: int, t: float, z: float, own: np.ndarray) -> None:  # fmt: skip
+def wind_held(w: np.ndarray, z: float, g: int, r: int) -> bool:
+    """True when the wind of this period is the one in ``w`` already: the mean is constant in
+    time (``STEADY``) and cached for altitude ``z``, and ``g``, ``r`` (absolute gust and
+    estimate-error sample indices) are the samples it was made from. Then :func:`wind_now`
+    would compute the same numbers, so it need not run (nor its tables be loaded)."""
+    return w[WindSlot.STEADY] != 0.0 and z == w[WindSlot.Z_AT] and g == w[WindSlot.G_AT] and r == w[WindSlot.R_AT]
+
+
+@kernel
+def wind_now(w: np.ndarray, times: np.ndarray, levels: np.ndarray, gust: np.ndarray, g: int, g_at: int,
+             err: np.ndarray, r: int, r_at: int, t: float, z: float, own: np.ndarray) -> None:  # fmt: skip
     """The wind of the period that starts at time ``t`` at altitude ``z``: the mean
     (:func:`table_wind`; a mean constant in time is computed once per altitude and cached in
-    ``w``) plus gust sample ``gust[g]``, into ``w[E], w[N]``; the relay's estimate, that plus
-    ``err[r]``, into ``w[EST_E], w[EST_N]`` and what the strategy sees (``own``'s
-    ``wind_east_mps, wind_north_mps``)."""
+    ``w``) plus gust sample ``gust[g]``, into ``w[E], w[N]`` (and its speed into ``w[SPEED]``,
+    again only when it changed); the relay's estimate, that plus ``err[r]``, into ``w[EST_E],
+    w[EST_N]`` and what the strategy sees (``own``'s ``wind_east_mps, wind_north_mps``).
+    ``g_at``, ``r_at``: the samples' absolute indices, kept for :func:`wind_held`."""
     if times.shape[0] == 1:
         if z != w[WindSlot.Z_AT]:
             w[WindSlot.MEAN_E], w[WindSlot.MEAN_N] = mean_wind(levels[0], z)
@@ -370,18 +380,27 @@ def wind_now(w: np.ndarray, times: np.ndarray, levels: np.ndarray, gust: np.ndar
         me, mn = table_wind(times, levels, t, z)
     e = me + gust[g, 0]
     n = mn + gust[g, 1]
+    if e != w[WindSlot.E] or n != w[WindSlot.N]:
+        w[WindSlot.SPEED] = math.hypot(e, n)
     w[WindSlot.E], w[WindSlot.N] = e, n
     ee = e + err[r, 0]
     en = n + err[r, 1]
     w[WindSlot.EST_E], w[WindSlot.EST_N] = ee, en
     own[OwnField.wind_east_mps], own[OwnField.wind_north_mps] = ee, en
+    w[WindSlot.G_AT], w[WindSlot.R_AT] = g_at, r_at
+
+
+@kernel
+def wind_seen(w: np.ndarray, own: np.ndarray) -> None:
+    """What the strategy sees of a held wind (:func:`wind_held`): the estimate in ``w``."""
+    own[OwnField.wind_east_mps], own[OwnField.wind_north_mps] = w[WindSlot.EST_E], w[WindSlot.EST_N]
 
 
 @kernel
 def drift(relay: np.ndarray, w: np.ndarray, airspeed: float) -> None:
     """After the period's flight through the air: the air carries the relay ``wind * dt`` (an
     addition of its own after the move along the heading), then the period's ground speed and
-    the run's sums (ground speed; time with the wind at least the airspeed)."""
+    the run's sums (ground speed; time with the wind, ``w[SPEED]``, at least the airspeed)."""
     dt = w[WindSlot.DT]
     relay[RelaySlot.X] += w[WindSlot.E] * dt
     relay[RelaySlot.Y] += w[WindSlot.N] * dt
@@ -389,7 +408,7 @@ def drift(relay: np.ndarray, w: np.ndarray, airspeed: float) -> None:
     ground = math.hypot(x - relay[RelaySlot.X0], y - relay[RelaySlot.Y0]) / dt
     w[WindSlot.GROUND] = ground
     w[WindSlot.GROUND_SUM] += ground
-    if math.hypot(w[WindSlot.E], w[WindSlot.N]) >= airspeed:
+    if w[WindSlot.SPEED] >= airspeed:
         w[WindSlot.T_OVER] += dt
 
 
@@ -403,11 +422,13 @@ def record_wind(w: np.ndarray, row: np.ndarray, at: int) -> None:
     row[at + TraceWind.ground_speed_mps] = w[WindSlot.GROUND]
 
 
-def new_wind_state(dt_s: float) -> np.ndarray:
-    """A run's wind slots before its first period (no mean cached yet, sums zero)."""
+def new_wind_state(dt_s: float, steady: bool = False) -> np.ndarray:
+    """A run's wind slots before its first period (no mean cached yet, no samples used, sums
+    zero; the wind (0, 0), of speed 0). ``steady``: the mean is constant in time."""
     w = np.zeros(len(WindSlot))
-    w[WindSlot.Z_AT] = np.nan
+    w[WindSlot.Z_AT] = w[WindSlot.G_AT] = w[WindSlot.R_AT] = np.nan
     w[WindSlot.DT] = dt_s
+    w[WindSlot.STEADY] = 1.0 if steady else 0.0
     return w
 
 

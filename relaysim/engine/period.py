@@ -43,7 +43,7 @@ from relaysim.engine.kernels import (
 )
 from relaysim.engine.state import INVALID_HEADING, RELAY_LOST
 from relaysim.layout import ENERGY_AT, CmdField, LinkField, LinkRow, OwnField, RelaySlot, VehSlot, wind_at
-from relaysim.wind import drift, record_wind, wind_now
+from relaysim.wind import drift, record_wind, wind_held, wind_now, wind_seen
 
 #: Where the wind columns start in a trace row, with the energy model off and on.
 WIND_AT, WIND_AT_ENERGY = wind_at(False), wind_at(True)
@@ -100,10 +100,15 @@ def before_decision(st, tick):
     (ready, psi_k, psi_k-1): the strategy decides only when every node has reported. In wind,
     first the period's wind (true and as the relay estimates it, at its current altitude)."""
     if st.wind_on:
+        # NOTE: the tables are loaded only when the wind may have changed (wind_held): loading
+        # five arrays from the state every period costs reference counting in compiled code.
         t_us = tick * st.dt_us
-        wind_now(st.wind, st.wind_times, st.wind_levels, st.gust_block, t_us // st.gust_us - st.gust_first,
-                 st.west_block, t_us // st.west_us - st.west_first, t_us / 1e6, st.veh[OwnField.altitude_m],
-                 st.veh)  # fmt: skip
+        g, r, z, w = t_us // st.gust_us, t_us // st.west_us, st.veh[OwnField.altitude_m], st.wind
+        if wind_held(w, z, g, r):
+            wind_seen(w, st.veh)
+        else:
+            wind_now(w, st.wind_times, st.wind_levels, st.gust_block, g - st.gust_first, g,
+                     st.west_block, r - st.west_first, r, t_us / 1e6, z, st.veh)  # fmt: skip
     if st.true_tick != tick:
         j = tick - st.block_start
         links = st.links

@@ -257,7 +257,7 @@ class World:
         w = s.wind
         assert w is not None
         field = w.field(s.start_datetime if s.start_utc is not None else None)
-        self.wind = new_wind_state(self.dt_s)
+        self.wind = new_wind_state(self.dt_s, steady=field.times.shape[0] == 1)
         parts = []
         for part, key in ((w.gusts, STREAM_WIND), (w.estimate_error, STREAM_WIND_ESTIMATE)):
             if part is None:
