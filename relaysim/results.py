@@ -205,6 +205,19 @@ def _to_pandas(dataset: ds.Dataset, where: Path, filter=None, columns=None) -> p
         raise ResultsError(f"{where}: cannot read: {_first_line(exc)}") from None
 
 
+def columns_hint(wanted: str, names) -> str:
+    """What to say after "no column X": the nearest names, then the first columns and how many
+    there are (a summary has dozens: the whole list would bury the message)."""
+    import difflib
+
+    names = [str(n) for n in names]
+    near = difflib.get_close_matches(wanted, names, n=2)
+    guess = f" (did you mean {' or '.join(repr(n) for n in near)}?)" if near else ""
+    shown = ", ".join(names[:12])
+    more = f", ... ({len(names)} in all)" if len(names) > 12 else ""
+    return f"{guess}; columns: {shown}{more}"
+
+
 def read_table(path: str | Path, table: str, filter=None, columns: list[str] | None = None) -> pd.DataFrame:
     """One table of a results folder as a DataFrame (empty if the folder has none of it).
 
@@ -569,7 +582,7 @@ def parse_where(text: str, schema: pa.Schema | None = None, table: str = "the ta
         column = left.id
         if schema is not None and column not in schema.names:
             raise ResultsError(
-                f"--where: no column '{column}' in {table}; columns: {', '.join(schema.names)}"
+                f"--where: no column '{column}' in {table}{columns_hint(column, schema.names)}"
             )
         field = ds.field(column)
         value = literal(column, right)
@@ -740,14 +753,14 @@ def query(
     condition = parse_where(where, dataset.schema, table) if where else None
     for col in group_by or []:
         if col not in held:
-            raise ResultsError(f"--group-by: no column '{col}' in {table}; columns: {', '.join(held)}")
+            raise ResultsError(f"--group-by: no column '{col}' in {table}{columns_hint(col, held)}")
     named: dict[str, tuple[str, str]] = {}
     for m in metrics or []:
         agg, col = _metric(m)
         if agg not in AGGREGATES:
             raise ResultsError(f"--metrics: unknown aggregate '{agg}'; use one of {', '.join(AGGREGATES)}")
         if col not in held:
-            raise ResultsError(f"--metrics: no column '{col}' in {table}; columns: {', '.join(held)}")
+            raise ResultsError(f"--metrics: no column '{col}' in {table}{columns_hint(col, held)}")
         name = f"{agg}_{col}"
         if name in named:
             raise ResultsError(f"--metrics: {m!r} is {agg}({col}), given twice")

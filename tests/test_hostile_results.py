@@ -413,3 +413,9 @@ def test_report_on_a_hostile_folder_skips_what_it_cannot_read(results, tmp_path)
         assert warned_about(warned, fragment), (fragment, warned)
     page = (tmp_path / "rep" / "index.html").read_text()
     assert page.count("<img") == 6 and "<td>tiny</td>" in page and "<td>aaa</td>" not in page
+
+
+def test_an_unknown_column_names_the_nearest_and_stays_short(pristine):
+    r = CliRunner().invoke(cli, ["query", str(pristine), "--where", "mean_throughput_bp > 1"])
+    line = one_error(r)
+    assert "(did you mean 'mean_throughput_bps'" in line and "in all)" in line and len(line) < 400
