@@ -43,7 +43,7 @@ from relaysim.engine.kernels import (
 )
 from relaysim.engine.state import INVALID_HEADING, RELAY_LOST
 from relaysim.layout import ENERGY_AT, CmdField, LinkField, LinkRow, OwnField, RelaySlot, VehSlot, wind_at
-from relaysim.wind import drift, record_wind, wind_held, wind_now, wind_seen
+from relaysim.wind import NO_STEP_US, drift, record_wind, wind_held, wind_now, wind_seen
 
 #: Where the wind columns start in a trace row, with the energy model off and on.
 WIND_AT, WIND_AT_ENERGY = wind_at(False), wind_at(True)
@@ -102,8 +102,11 @@ def before_decision(st, tick):
     if st.wind_on:
         # NOTE: the tables are loaded only when the wind may have changed (wind_held): loading
         # five arrays from the state every period costs reference counting in compiled code.
+        # A part not drawn (step NO_STEP_US, far beyond any run) is always in sample 0: no division.
         t_us = tick * st.dt_us
-        g, r, z, w = t_us // st.gust_us, t_us // st.west_us, st.veh[OwnField.altitude_m], st.wind
+        g = 0 if st.gust_us == NO_STEP_US else t_us // st.gust_us
+        r = 0 if st.west_us == NO_STEP_US else t_us // st.west_us
+        z, w = st.veh[OwnField.altitude_m], st.wind
         if wind_held(w, z, g, r):
             wind_seen(w, st.veh)
         else:
