@@ -215,7 +215,7 @@ def run(scenario, strategy, seed, overrides, out_dir, mode, quiet, policy_fn, po
     solar-24h-winter-wind); without it the bundled default runs.
     """
     from relaysim.engine import simulate
-    from relaysim.loading import find_scenario, load_scenario
+    from relaysim.loading import find_scenario
 
     path = find_scenario(scenario)
     s, note = _load_named(path, overrides, (strategy,) if strategy else ())
@@ -393,7 +393,7 @@ def compare(
     from relaysim import registry
     from relaysim.experiment import ORACLE_NOTE, check_strategies
     from relaysim.experiment import compare as compare_runs
-    from relaysim.loading import find_scenario, load_scenario
+    from relaysim.loading import find_scenario
 
     strategies = [n.strip() for n in names.split(",") if n.strip()]
     s, note = _load_named(find_scenario(scenario), overrides, strategies)

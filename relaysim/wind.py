@@ -359,7 +359,8 @@ def wind_held(w: np.ndarray, z: float, g: int, r: int) -> bool:
     time (``STEADY``) and cached for altitude ``z``, and ``g``, ``r`` (absolute gust and
     estimate-error sample indices) are the samples it was made from. Then :func:`wind_now`
     would compute the same numbers, so it need not run (nor its tables be loaded)."""
-    return w[WindSlot.STEADY] != 0.0 and z == w[WindSlot.Z_AT] and g == w[WindSlot.G_AT] and r == w[WindSlot.R_AT]
+    steady = w[WindSlot.STEADY] != 0.0
+    return steady and z == w[WindSlot.Z_AT] and g == w[WindSlot.G_AT] and r == w[WindSlot.R_AT]
 
 
 @kernel

@@ -69,7 +69,9 @@ def test_a_killed_rerun_leaves_the_complete_run(tiny_file, tmp_path):
     before = files(out)
     cmd = [*relaysim_command(), "run", str(tiny_file), "--out", str(out), "-q", "--mode", "event"]
     proc = subprocess.Popen(
-        [*cmd, "--set", "duration.control_periods=3000000", "--set", "name=tiny"], cwd=ROOT, start_new_session=True
+        [*cmd, "--set", "duration.control_periods=3000000", "--set", "name=tiny"],
+        cwd=ROOT,
+        start_new_session=True,
     )  # about 15 s
     staging = out / ".relaysim" / "staging"
     deadline = time.time() + 60
