@@ -100,17 +100,12 @@ def differences(a: dict[str, Any], b: dict[str, Any], limit: int = 3) -> list[st
 # The code ---------------------------------------------------------------------------------------
 
 
-def _hash_files(paths: list[Path], salt: str) -> str:
-    digest = hashlib.sha256(salt.encode())
-    for path in paths:
-        digest.update("/".join(path.parts[-2:]).encode() + b"\0" + path.read_bytes() + b"\0")
-    return digest.hexdigest()[:16]
-
-
 def run_sources() -> list[Path]:
     """The relaysim modules a run executes: the engine's package and every relaysim module its
     modules import, at module level or inside functions (transitively)."""
-    texts = {p: p.read_bytes() for p in sorted(_PACKAGE_DIR.rglob("*.py")) if "__pycache__" not in p.parts}
+    from relaysim.compiled import _sources
+
+    texts = {p: p.read_bytes() for p in _sources(_PACKAGE_DIR)}
     todo = [p for p in texts if p.parent.name == "engine"] + [_PACKAGE_DIR / "__init__.py"]
     seen: set[Path] = set()
     while todo:
@@ -129,30 +124,18 @@ def run_sources() -> list[Path]:
 def _framework_hash() -> str:
     import numba
 
-    return _hash_files(run_sources(), f"relaysim|{numba.__version__}|{sys.version}")
+    from relaysim.compiled import _hash_sources
 
-
-@cache
-def _package_hash(top: str) -> str:
-    """The hash of a top-level package's sources ('' if it has no files to read)."""
-    try:
-        spec = importlib.util.find_spec(top)
-    except (ImportError, ValueError):
-        return ""
-    origin = Path(spec.origin) if spec is not None and spec.origin else None
-    if origin is None or not origin.is_file():
-        return ""
-    if origin.name == "__init__.py":
-        paths = sorted(p for p in origin.parent.rglob("*.py") if "__pycache__" not in p.parts)
-    else:
-        paths = [origin]
-    return _hash_files(paths, top)
+    return _hash_sources(run_sources(), f"relaysim|{numba.__version__}|{sys.version}")
 
 
 def code_hash(strategy_module: str) -> str:
     """The hash of the code a run of a strategy defined in ``strategy_module`` executes."""
     top = strategy_module.split(".")[0]
-    return _digest([_framework_hash(), top, "" if top == "relaysim" else _package_hash(top)])
+    from relaysim.compiled import _package_digest  # the compiled cache's key of a package
+
+    own = "" if top == "relaysim" else _package_digest(top) or ""
+    return _digest([_framework_hash(), top, own])
 
 
 # Command-line options ----------------------------------------------------------------------------

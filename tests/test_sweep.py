@@ -101,11 +101,11 @@ def boom(tmp_path, monkeypatch):
     Each test installs them in a folder of its own, which is other code to relaysim.identity
     (its hash names the file): forget the module and the hash this process kept of the last
     test's copy, or the runs a subprocess writes would look stale here."""
-    from relaysim import identity, registry
+    from relaysim import compiled, registry
 
     def forget() -> None:
         sys.modules.pop("boom_plugin", None)
-        identity._package_hash.cache_clear()
+        compiled._package_digest.cache_clear()
 
     forget()
     register_plugins(
