@@ -4,6 +4,9 @@
 write as ``st.planned`` or ``st.links``, and that Python passes to them as a single argument
 (numba unboxes it in one step, where ten array arguments cost ten). Python keeps references to
 the same numpy arrays (``World``), so it reads relay position, links and reports without copies.
+The state's array fields are borrowed views of them (:func:`_borrowed`: no reference counting in
+compiled code), and its Python handle owns the arrays (``st.owners``): install an array only
+through the functions here.
 Scalars change only in compiled code; Python reads them through :func:`totals` and
 :func:`stretch_result` and sets them through the ``set_*`` functions here.
 
@@ -16,7 +19,9 @@ from __future__ import annotations
 
 import numpy as np
 from numba import types
+from numba.core import cgutils
 from numba.experimental import structref
+from numba.extending import intrinsic
 
 from relaysim.compiled import step
 from relaysim.contract import CONTROLS, N_LINK_FIELDS, PACKED, STEER
@@ -133,48 +138,75 @@ structref.define_boxing(RunStateType, RunState)
 RUN_STATE = RunStateType(list(FIELDS))
 
 
+@intrinsic
+def _borrowed(typingctx, arr):
+    """A view of ``arr`` that holds no reference to its memory (its meminfo is null).
+
+    Why: every read of an array field of a structref and every array argument of a compiled
+    call takes and drops a reference, and numba's references are atomic counts: measured, they
+    took about half of a fused period (docs/design.md, "Borrowed arrays"). For a view without a
+    meminfo both are a test of a null pointer. The memory stays alive by other means: the
+    state's Python handle keeps the owning arrays (:func:`_own`)."""
+    if not isinstance(arr, types.Array):
+        return None
+
+    def codegen(context, builder, sig, args):
+        view = context.make_array(arr)(context, builder, value=args[0])
+        view.meminfo = cgutils.get_null_value(view.meminfo.type)
+        return view._getvalue()
+
+    return arr(arr), codegen
+
+
+def _own(st: RunState, **arrays: np.ndarray) -> None:
+    """Keep the arrays the state borrows (:func:`_borrowed`) alive as long as its handle, by
+    field name: a field set again drops its previous array."""
+    st.__dict__.setdefault("owners", {}).update(arrays)
+
+
 @step
 def _new_state(
     ints, floats, dz2, chan, table, relay, links, node_rep, meas_tick, meas_csi, meas_d, meas_xy,
     meas_recv, decide, params, info, trace_out, links_out, node_block, fade_block, gain_block,
-    recv_block, node_alt, econst, veh, eobs, decide_x, decide_p,
+    recv_block, node_alt, econst, veh, eobs, decide_x, decide_p, csi_buf, obs_xy, obs_heading,
+    obs_node, obs_links, obs_energy, empty_v, empty_m, empty_c,
 ):  # fmt: skip
+    b = _borrowed
     st = structref.new(RUN_STATE)
     st.dt_us, st.csi_period_us = ints[IntConst.DT_US], ints[IntConst.CSI_PERIOD_US]
     st.latency_us, st.every = ints[IntConst.LATENCY_US], ints[IntConst.EVERY]
     st.energy_on, st.contract = ints[IntConst.ENERGY_ON] != 0, ints[IntConst.CONTRACT]
     st.info_offset = ints[IntConst.INFO_AT]
-    st.node_alt, st.econst, st.veh, st.eobs = node_alt, econst, veh, eobs
-    st.command = veh[VEH_CMD:VEH_SLOTS]
-    st.obs_energy = eobs.copy()
+    st.node_alt, st.econst, st.veh, st.eobs = b(node_alt), b(econst), b(veh), b(eobs)
+    st.command = b(veh[VEH_CMD:VEH_SLOTS])
+    st.obs_energy = b(obs_energy)
     st.decide_x, st.decide_p = decide_x, decide_p
     st.max_turn_rad, st.step_m = floats[FloatConst.MAX_TURN], floats[FloatConst.STEP_M]
     st.range_m = floats[FloatConst.RANGE_M]
-    st.dz2, st.chan, st.table = dz2, chan, table
-    st.relay, st.links, st.node_rep = relay, links, node_rep
-    st.csi_buf = np.empty(dz2.shape[0])
+    st.dz2, st.chan, st.table = b(dz2), b(chan), b(table)
+    st.relay, st.links, st.node_rep = b(relay), b(links), b(node_rep)
+    st.csi_buf = b(csi_buf)
     st.block_start, st.csi_first = 0, 0
-    st.node_block, st.fade_block = node_block, fade_block
-    st.gain_block, st.recv_block = gain_block, recv_block
+    st.node_block, st.fade_block = b(node_block), b(fade_block)
+    st.gain_block, st.recv_block = b(gain_block), b(recv_block)
     st.planned, st.missing, st.true_tick = 0.0, dz2.shape[0], -1
     st.measured = 0
     st.meas_tick, st.meas_csi, st.meas_d, st.meas_xy, st.meas_recv = (
-        meas_tick, meas_csi, meas_d, meas_xy, meas_recv,
+        b(meas_tick), b(meas_csi), b(meas_d), b(meas_xy), b(meas_recv),
     )  # fmt: skip
     st.prev, st.achieved_sum, st.planned_sum = np.nan, 0.0, 0.0
     st.flow_sum, st.fair_sum = 0.0, 0.0
     st.decided, st.status, st.fail_dx, st.fail_dy = False, 0, 0.0, 0.0
-    st.decide, st.params, st.info = decide, params, info
-    st.rows, st.trace_out, st.links_out = 0, trace_out, links_out
-    n = dz2.shape[0]
-    st.obs_xy, st.obs_heading, st.obs_node = np.empty(2), np.empty(2), np.empty((n, 2))
-    obs_links = np.empty((N_LINK_FIELDS, n))
+    st.decide, st.params, st.info = decide, b(params), b(info)
+    st.rows, st.trace_out, st.links_out = 0, b(trace_out), b(links_out)
+    st.obs_xy, st.obs_heading, st.obs_node = b(obs_xy), b(obs_heading), b(obs_node)
+    obs_links = b(obs_links)
     st.obs_links = obs_links
     st.obs_csi, st.obs_time = obs_links[LinkField.csi], obs_links[LinkField.csi_time_s]
     st.obs_rates = obs_links[LinkField.rates_bps]
-    st.wind_on, st.wind, st.wind_times, st.wind_levels = False, np.zeros(0), np.zeros(0), np.zeros((0, 0, 0))
-    st.gust_us, st.gust_first, st.gust_block = 1, 0, np.zeros((0, 0))
-    st.west_us, st.west_first, st.west_block = 1, 0, np.zeros((0, 0))
+    st.wind_on, st.wind, st.wind_times, st.wind_levels = False, b(empty_v), b(empty_v), b(empty_c)
+    st.gust_us, st.gust_first, st.gust_block = 1, 0, b(empty_m)
+    st.west_us, st.west_first, st.west_block = 1, 0, b(empty_m)
     return st
 
 
@@ -206,62 +238,79 @@ def new_state(
     buffers (tick, csi, distance, position, received) for reports awaiting a delayed delivery.
     The block is empty until :func:`set_block`."""
     n = dz2.shape[0]
-    return _new_state(
-        ints,
-        floats,
-        dz2,
-        chan,
-        table,
-        relay,
-        links,
-        node_rep,
-        *measured,
-        decide,
-        params,
-        info,
-        trace_out,
-        links_out,
-        np.zeros((0, n, 2)),
-        np.zeros((0, n)),
-        np.zeros((0, n)),
-        np.zeros((0, n), dtype=np.bool_),
-        node_alt,
-        econst,
-        veh,
-        eobs,
-        decide_x,
-        decide_p,
-    )
+    owned = dict(
+        ints=ints, floats=floats, dz2=dz2, chan=chan, table=table, relay=relay, links=links,
+        node_rep=node_rep, meas_tick=measured[0], meas_csi=measured[1], meas_d=measured[2],
+        meas_xy=measured[3], meas_recv=measured[4], params=params, info=info, trace_out=trace_out,
+        links_out=links_out, node_block=np.zeros((0, n, 2)), fade_block=np.zeros((0, n)),
+        gain_block=np.zeros((0, n)), recv_block=np.zeros((0, n), dtype=np.bool_),
+        node_alt=node_alt, econst=econst, veh=veh, eobs=eobs, csi_buf=np.empty(n),
+        obs_xy=np.empty(2), obs_heading=np.empty(2), obs_node=np.empty((n, 2)),
+        obs_links=np.empty((N_LINK_FIELDS, n)), obs_energy=eobs.copy(), empty_v=np.zeros(0),
+        empty_m=np.zeros((0, 0)), empty_c=np.zeros((0, 0, 0)),
+    )  # fmt: skip
+    a = owned
+    st = _new_state(
+        ints, floats, dz2, chan, table, relay, links, node_rep, *measured, decide, params, info,
+        trace_out, links_out, a["node_block"], a["fade_block"], a["gain_block"], a["recv_block"],
+        node_alt, econst, veh, eobs, decide_x, decide_p, a["csi_buf"], a["obs_xy"],
+        a["obs_heading"], a["obs_node"], a["obs_links"], a["obs_energy"], a["empty_v"], a["empty_m"],
+        a["empty_c"],
+    )  # fmt: skip
+    _own(st, **owned)
+    return st
 
 
-@step
 def set_block(st, block_start, csi_first, node_block, fade_block, gain_block, recv_block):
     """Install a new block of positions, fading and CSI error and loss."""
-    st.block_start, st.csi_first = block_start, csi_first
-    st.node_block, st.fade_block = node_block, fade_block
-    st.gain_block, st.recv_block = gain_block, recv_block
+    _own(st, node_block=node_block, fade_block=fade_block, gain_block=gain_block, recv_block=recv_block)
+    _set_block(st, block_start, csi_first, node_block, fade_block, gain_block, recv_block)
 
 
 @step
+def _set_block(st, block_start, csi_first, node_block, fade_block, gain_block, recv_block):
+    st.block_start, st.csi_first = block_start, csi_first
+    st.node_block, st.fade_block = _borrowed(node_block), _borrowed(fade_block)
+    st.gain_block, st.recv_block = _borrowed(gain_block), _borrowed(recv_block)
+
+
 def set_wind(st, wind, times, levels, gust_us, west_us):
     """Fly in wind (relaysim.wind): its slots, the mean's table and the sample steps (µs) of the
     gusts and of the estimate's error. The samples come with each block (:func:`set_wind_block`)."""
-    st.wind_on, st.wind, st.wind_times, st.wind_levels = True, wind, times, levels
+    _own(st, wind=wind, wind_times=times, wind_levels=levels)
+    _set_wind(st, wind, times, levels, gust_us, west_us)
+
+
+@step
+def _set_wind(st, wind, times, levels, gust_us, west_us):
+    st.wind_on, st.wind = True, _borrowed(wind)
+    st.wind_times, st.wind_levels = _borrowed(times), _borrowed(levels)
     st.gust_us, st.west_us = gust_us, west_us
 
 
-@step
 def set_wind_block(st, gust_first, gust_block, west_first, west_block):
     """Install a new block's wind samples: gusts and estimate errors, rows from sample
     ``gust_first`` and ``west_first``."""
-    st.gust_first, st.gust_block = gust_first, gust_block
-    st.west_first, st.west_block = west_first, west_block
+    _own(st, gust_block=gust_block, west_block=west_block)
+    _set_wind_block(st, gust_first, gust_block, west_first, west_block)
 
 
 @step
+def _set_wind_block(st, gust_first, gust_block, west_first, west_block):
+    st.gust_first, st.gust_block = gust_first, _borrowed(gust_block)
+    st.west_first, st.west_block = west_first, _borrowed(west_block)
+
+
 def set_recording(st, trace_out, links_out, info):
     """Install new trace buffers and the info array recorded with each row; rows restart at 0."""
-    st.trace_out, st.links_out, st.info, st.rows = trace_out, links_out, info, 0
+    _own(st, trace_out=trace_out, links_out=links_out, info=info)
+    _set_recording(st, trace_out, links_out, info)
+
+
+@step
+def _set_recording(st, trace_out, links_out, info):
+    st.trace_out, st.links_out, st.info = _borrowed(trace_out), _borrowed(links_out), _borrowed(info)
+    st.rows = 0
 
 
 @step
@@ -277,13 +326,15 @@ def stretch_result(st):
     return st.rows, st.measured, st.status, st.fail_dx, st.fail_dy, st.decided
 
 
-@step
 def observation_arrays(st):
     """The arrays a Python strategy is handed, (relay_xy, heading, node_xy, csi, csi_time_s,
     rates_bps, energy, links): copies of the state, refreshed by the event-mode steps every
-    period (csi, csi_time_s and rates_bps are rows of links)."""
-    return (st.obs_xy, st.obs_heading, st.obs_node, st.obs_csi, st.obs_time, st.obs_rates, st.obs_energy,
-            st.obs_links)  # fmt: skip
+    period (csi, csi_time_s and rates_bps are rows of links). The owning numpy arrays, not the
+    state's borrowed views (:func:`_borrowed`): a strategy may keep them beyond the run."""
+    o = st.owners
+    links = o["obs_links"]
+    csi, time, rates = links[LinkField.csi], links[LinkField.csi_time_s], links[LinkField.rates_bps]
+    return o["obs_xy"], o["obs_heading"], o["obs_node"], csi, time, rates, o["obs_energy"], links
 
 
 @step
