@@ -4,25 +4,28 @@ Shared by the Gymnasium environment (:mod:`relaysim.gym`) and the ``policy`` str
 trained policy sees in an ordinary run exactly what it saw in training, and its action moves the
 relay exactly as it did there. Needs no gymnasium. Documented in docs/rl.md.
 
-**Observation** (float32, ``observation_size(n_links, energy_on)`` values, in this order; ``n``
-mission UAVs, ``n + 1`` links with the ground station first), all from what a strategy may know:
+**Observation** (float32, ``observation_size(n_links, energy_on)`` values; ``n`` mission UAVs,
+``n + 1`` links with the ground station first), all from what a strategy may know. Its parts are
+:class:`relaysim.layout.ObsPart`'s, in this order (their offsets: :func:`relaysim.layout.obs_at`;
+:func:`observation_parts` splits a vector into them by name):
 
-* reported CSI in dB, divided by 10 (``n + 1``; 0 before a node's first report);
-* reported position of each node relative to the relay, divided by the range limit D
-  (``2 (n + 1)``: x, y of each node);
-* the rate chosen from each report, divided by the rate table's highest rate (``n + 1``);
-* the age of each report, divided by 10 s and capped at 1 (``n + 1``; 1 before the first);
-* the heading as (cos, sin) (2);
-* with the energy model on (6 more): altitude within the band (0 at the bottom, 1 at the top),
-  speed over the maximum speed, state of charge, solar power over the panels' power at
-  1367 W/m², electrical power over the motors' maximum plus the loads, sine of the sun's
-  elevation.
+* ``csi_db``: reported CSI in dB, divided by 10 (``n + 1``; 0 before a node's first report);
+* ``position``: reported position of each node relative to the relay, divided by the range limit
+  D (``2 (n + 1)``: ``dx``, ``dy`` of each node, :class:`~relaysim.layout.ObsPosition`);
+* ``rate``: the rate chosen from each report, divided by the rate table's highest rate (``n + 1``);
+* ``age``: the age of each report, divided by 10 s and capped at 1 (``n + 1``; 1 before the first);
+* ``heading``: the heading as (cos, sin) (2, :class:`~relaysim.layout.ObsHeading`);
+* ``energy``, with the energy model on (6 more, :class:`~relaysim.layout.ObsEnergy`): altitude
+  within the band (0 at the bottom, 1 at the top), speed over the maximum speed, state of charge,
+  solar power over the panels' power at 1367 W/m², electrical power over the motors' maximum
+  plus the loads, sine of the sun's elevation.
 
-**Action** (float32 in [-1, 1], 1 value, or 3 with the energy model on), held for a step:
+**Action** (float32 in [-1, 1], 1 value, or 3 with the energy model on; its values are
+:class:`relaysim.layout.ActField`'s), held for a step:
 
-* the turn, as a fraction of the maximum turn per control period (positive: counter-clockwise);
-* speed: -1 the stall speed at the bottom of the altitude band, +1 the maximum speed;
-* climb rate: times ``climb_scale_mps`` (default 2 m/s).
+* ``turn``: a fraction of the maximum turn per control period (positive: counter-clockwise);
+* ``speed``: -1 the stall speed at the bottom of the altitude band, +1 the maximum speed;
+* ``climb``: the climb rate, times ``climb_scale_mps`` (default 2 m/s).
 
 The engine keeps every command within the airframe's limits, as for any strategy.
 """
@@ -35,7 +38,19 @@ import numpy as np
 
 from relaysim import energy as E
 from relaysim.compiled import kernel
-from relaysim.layout import CmdField, OwnField
+from relaysim.layout import (
+    OBS_PER_LINK,
+    ActField,
+    CmdField,
+    ObsEnergy,
+    ObsHeading,
+    ObsPart,
+    ObsPosition,
+    OwnField,
+    obs_at,
+    obs_values,
+    obs_width,
+)
 
 #: Slots of the action kernel's ``params``.
 #: The held action as the kernel uses it (computed once per action by
@@ -49,34 +64,71 @@ AGE_SCALE_S = 10.0
 SOLAR_CONSTANT_WM2 = 1367.0
 
 
+#: Values of one link in :attr:`ObsPart.position`.
+N_POSITION = len(ObsPosition)
+#: Each observation value's bounds (low, high), by its name in its part (what it is clipped to:
+#: CSI to [-120, 120] dB, positions to 10 range limits; altitude may leave the band, lost; powers
+#: may pass their scales).
+BOUNDS = {
+    ObsPart.csi_db.name: (-12.0, 12.0),
+    ObsPosition.dx.name: (-10.0, 10.0),
+    ObsPosition.dy.name: (-10.0, 10.0),
+    ObsPart.rate.name: (0.0, 1.0),
+    ObsPart.age.name: (0.0, 1.0),
+    ObsHeading.heading_cos.name: (-1.0, 1.0),
+    ObsHeading.heading_sin.name: (-1.0, 1.0),
+    ObsEnergy.altitude.name: (-1.0, 2.0),
+    ObsEnergy.speed.name: (0.0, 1.0),
+    ObsEnergy.soc.name: (0.0, 1.0),
+    ObsEnergy.solar.name: (0.0, 2.0),
+    ObsEnergy.electrical.name: (0.0, 2.0),
+    ObsEnergy.sun_sin_elevation.name: (-1.0, 1.0),
+}
+
+
 def observation_size(n_links: int, energy_on: bool) -> int:
-    return 5 * n_links + 2 + (6 if energy_on else 0)
+    return obs_at(n_links, energy_on)[-1]
+
+
+def _value_names(part: ObsPart, node_ids: tuple[str, ...], energy_on: bool) -> list[str]:
+    """The names of ``part``'s values, in order (a per-link one's suffixed with the node)."""
+    if obs_width(part, len(node_ids), energy_on) == 0:
+        return []
+    values = obs_values(part)
+    return [f"{v}_{i}" for i in node_ids for v in values] if part in OBS_PER_LINK else list(values)
 
 
 def observation_names(node_ids: tuple[str, ...], energy_on: bool) -> list[str]:
     """The name of every value of the observation vector, in order."""
-    names = [f"csi_db_{i}" for i in node_ids]
-    names += [f"{axis}_{i}" for i in node_ids for axis in ("dx", "dy")]
-    names += [f"rate_{i}" for i in node_ids] + [f"age_{i}" for i in node_ids] + ["heading_cos", "heading_sin"]
-    if energy_on:
-        names += ["altitude", "speed", "soc", "solar", "electrical", "sun_sin_elevation"]
-    return names
+    return [name for part in ObsPart for name in _value_names(part, node_ids, energy_on)]
+
+
+def observation_parts(vector: np.ndarray, n_links: int, energy_on: bool) -> dict[str, np.ndarray]:
+    """The observation vector's parts by :class:`~relaysim.layout.ObsPart` name (views; absent:
+    the energy part with the energy model off). ValueError if ``vector`` is not that long."""
+    v = np.asarray(vector)
+    at = obs_at(n_links, energy_on)
+    if v.shape != (at[-1],):
+        raise ValueError(f"an observation of {n_links} links has {at[-1]} values, got shape {v.shape}")
+    spans = zip(ObsPart, at[:-1], at[1:], strict=True)
+    return {part.name: v[start:end] for part, start, end in spans if end > start}
 
 
 def observation_bounds(n_links: int, energy_on: bool) -> tuple[np.ndarray, np.ndarray]:
     """(low, high) of every value of the observation vector: the Box it lives in (values are
-    clipped to it: CSI to [-120, 120] dB, positions to 10 range limits)."""
-    n = n_links
-    low = np.concatenate([np.full(n, -12.0), np.full(2 * n, -10.0), np.zeros(2 * n), [-1.0, -1.0]])
-    high = np.concatenate([np.full(n, 12.0), np.full(2 * n, 10.0), np.ones(2 * n), [1.0, 1.0]])
-    if energy_on:  # altitude may leave the band (lost); powers may pass their scales
-        low = np.concatenate([low, [-1.0, 0.0, 0.0, 0.0, 0.0, -1.0]])
-        high = np.concatenate([high, [2.0, 1.0, 1.0, 2.0, 2.0, 1.0]])
+    clipped to it, :data:`BOUNDS`)."""
+    per_value = []
+    for part in ObsPart:
+        if obs_width(part, n_links, energy_on):
+            reps = n_links if part in OBS_PER_LINK else 1
+            per_value += [BOUNDS[v] for v in obs_values(part)] * reps
+    low, high = np.array(per_value, dtype=np.float64).reshape(-1, 2).T
     return low.astype(np.float32), high.astype(np.float32)
 
 
 def action_size(energy_on: bool) -> int:
-    return 3 if energy_on else 1
+    """The action's values: all of :class:`~relaysim.layout.ActField` with energy, else the turn."""
+    return len(ActField) if energy_on else ActField.turn + 1
 
 
 @kernel
@@ -90,31 +142,37 @@ def observe(
     rates: np.ndarray,
     energy: np.ndarray,
     scales: np.ndarray,
+    at: np.ndarray,
     low: np.ndarray,
     high: np.ndarray,
     out: np.ndarray,
 ) -> None:
-    """Fill ``out`` (float32) with the observation vector (module docstring), clipped to
-    ``[low, high]`` (:func:`observation_bounds`)."""
+    """Fill ``out`` (float32) with the observation vector (module docstring), its parts starting
+    at ``at`` (:func:`relaysim.layout.obs_at`), clipped to ``[low, high]``
+    (:func:`observation_bounds`)."""
     n = csi.shape[0]
+    c0, p0, r0, a0 = at[ObsPart.csi_db], at[ObsPart.position], at[ObsPart.rate], at[ObsPart.age]
     for i in range(n):
         h = csi[i]
-        out[i] = 0.0 if not (h > 0.0) else math.log10(max(h, 1e-12))  # dB / 10
-        out[n + 2 * i] = (node_xy[i, 0] - relay_xy[0]) / scales[S_RANGE]
-        out[n + 2 * i + 1] = (node_xy[i, 1] - relay_xy[1]) / scales[S_RANGE]
-        out[3 * n + i] = rates[i] / scales[S_RATE]
+        out[c0 + i] = 0.0 if not (h > 0.0) else math.log10(max(h, 1e-12))  # dB / 10
+        p = p0 + N_POSITION * i
+        out[p + ObsPosition.dx] = (node_xy[i, 0] - relay_xy[0]) / scales[S_RANGE]
+        out[p + ObsPosition.dy] = (node_xy[i, 1] - relay_xy[1]) / scales[S_RANGE]
+        out[r0 + i] = rates[i] / scales[S_RATE]
         age = t_s - csi_time[i]
-        out[4 * n + i] = 1.0 if not (age < AGE_SCALE_S) else age / AGE_SCALE_S
-    out[5 * n] = heading[0]
-    out[5 * n + 1] = heading[1]
+        out[a0 + i] = 1.0 if not (age < AGE_SCALE_S) else age / AGE_SCALE_S
+    j = at[ObsPart.heading]
+    out[j + ObsHeading.heading_cos] = heading[0]
+    out[j + ObsHeading.heading_sin] = heading[1]
     if scales[S_ENERGY] != 0.0:
-        j = 5 * n + 2
-        out[j] = (energy[OwnField.altitude_m] - scales[S_Z_MIN]) / (scales[S_Z_MAX] - scales[S_Z_MIN])
-        out[j + 1] = energy[OwnField.speed_mps] / scales[S_V_MAX]
-        out[j + 2] = energy[OwnField.soc]
-        out[j + 3] = energy[OwnField.solar_w] / scales[S_SOLAR]
-        out[j + 4] = energy[OwnField.electrical_w] / scales[S_POWER]
-        out[j + 5] = math.sin(math.radians(energy[OwnField.sun_elevation_deg]))
+        j = at[ObsPart.energy]
+        z_lo, z_hi = scales[S_Z_MIN], scales[S_Z_MAX]
+        out[j + ObsEnergy.altitude] = (energy[OwnField.altitude_m] - z_lo) / (z_hi - z_lo)
+        out[j + ObsEnergy.speed] = energy[OwnField.speed_mps] / scales[S_V_MAX]
+        out[j + ObsEnergy.soc] = energy[OwnField.soc]
+        out[j + ObsEnergy.solar] = energy[OwnField.solar_w] / scales[S_SOLAR]
+        out[j + ObsEnergy.electrical] = energy[OwnField.electrical_w] / scales[S_POWER]
+        out[j + ObsEnergy.sun_sin_elevation] = math.sin(math.radians(energy[OwnField.sun_elevation_deg]))
     for i in range(out.shape[0]):
         v = out[i]
         out[i] = 0.0 if v != v else min(max(v, low[i]), high[i])  # (nan: not known yet)
@@ -204,6 +262,7 @@ class Interface:
             self.params[CLIMB_SCALE] = climb_scale_mps
         self.size = observation_size(self.n_links, self.energy_on)
         self.low, self.high = observation_bounds(self.n_links, self.energy_on)
+        self.at = np.array(obs_at(self.n_links, self.energy_on), dtype=np.int64)
         self.out = np.zeros(self.size, dtype=np.float32)
         self.set_action(np.zeros(action_size(self.energy_on)))  # until the first: straight on
 
@@ -220,15 +279,16 @@ class Interface:
                 raise ValueError(f"the action must be {want} finite number(s) in [-1, 1], got {values}")
             values[i] = min(1.0, max(-1.0, x))
         p = self.params
-        angle = values[0] * p[MAX_TURN]
+        angle = values[ActField.turn] * p[MAX_TURN]
         p[COS_TURN], p[SIN_TURN] = math.cos(angle), math.sin(angle)
         if self.energy_on:
-            p[SPEED_CMD] = p[V_LO] + 0.5 * (values[1] + 1.0) * (p[V_HI] - p[V_LO])
-            p[CLIMB_CMD] = values[2] * p[CLIMB_SCALE]
+            p[SPEED_CMD] = p[V_LO] + 0.5 * (values[ActField.speed] + 1.0) * (p[V_HI] - p[V_LO])
+            p[CLIMB_CMD] = values[ActField.climb] * p[CLIMB_SCALE]
         return np.array(values)
 
     def observe(self, t_s, relay_xy, heading, node_xy, csi, csi_time, rates, energy) -> np.ndarray:
         """The observation vector (a new float32 array) from what a strategy sees."""
         lo, hi = self.low, self.high
-        observe(t_s, relay_xy, heading, node_xy, csi, csi_time, rates, energy, self.scales, lo, hi, self.out)
+        at, scales = self.at, self.scales
+        observe(t_s, relay_xy, heading, node_xy, csi, csi_time, rates, energy, scales, at, lo, hi, self.out)
         return self.out.copy()

@@ -26,6 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from relaysim.compiled import kernel, step
+from relaysim.layout import ChannelParam
 
 BOLTZMANN_J_K = 1.380649e-23
 SPEED_OF_LIGHT_MPS = 299_792_458.0
@@ -75,12 +76,13 @@ def link_csi(
     node_xy: np.ndarray,  # (n+1, 2)
     dz2: np.ndarray,  # (n+1,) squared altitude differences
     fade: np.ndarray,  # (n+1,) |g|^2
-    params: np.ndarray,  # [snr_ref, d_ref_m, alpha, range_m]
+    params: np.ndarray,  # ChannelParam slots
     h_out: np.ndarray,  # (n+1,) filled with CSI
     d_out: np.ndarray,  # (n+1,) filled with 3-D distance
 ) -> None:
     """True CSI and distance of every link at one instant."""
-    snr_ref, d_ref, alpha = params[0], params[1], params[2]
+    snr_ref = params[ChannelParam.SNR_REF]
+    d_ref, alpha = params[ChannelParam.D_REF], params[ChannelParam.ALPHA]
     for i in range(node_xy.shape[0]):
         dx = node_xy[i, 0] - relay_x
         dy = node_xy[i, 1] - relay_y
@@ -94,13 +96,14 @@ def mean_csi_grid(
     q: np.ndarray,  # (m, 2) relay positions
     nodes: np.ndarray,  # (T, n+1, 2) node positions, T sets of them
     dz2: np.ndarray,  # (n+1,)
-    params: np.ndarray,  # [snr_ref, d_ref_m, alpha, range_m]
+    params: np.ndarray,  # ChannelParam slots
     h_out: np.ndarray,  # (m, T, n+1) mean CSI, no fading
     d_out: np.ndarray,  # (m, T, n+1) 3-D distance
 ) -> None:
     """Mean CSI and distance of every link for every relay position against every set of node
     positions: :func:`link_csi` without fading, over a batch."""
-    snr_ref, d_ref, alpha = params[0], params[1], params[2]
+    snr_ref = params[ChannelParam.SNR_REF]
+    d_ref, alpha = params[ChannelParam.D_REF], params[ChannelParam.ALPHA]
     for k in range(q.shape[0]):
         x, y = q[k, 0], q[k, 1]
         for t in range(nodes.shape[0]):
@@ -117,14 +120,15 @@ def mean_csi_grad(
     q: np.ndarray,  # (N, 2) relay positions
     nodes: np.ndarray,  # (N, n+1, 2) node positions, one set for each relay position
     dz2: np.ndarray,  # (n+1,)
-    params: np.ndarray,  # [snr_ref, d_ref_m, alpha, range_m]
+    params: np.ndarray,  # ChannelParam slots
     h_out: np.ndarray,  # (N, n+1) mean CSI, no fading
     grad_out: np.ndarray,  # (N, n+1, 2) dh/dq
 ) -> None:
     """Mean CSI of each relay position ``q[k]`` against its own node positions ``nodes[k]``, and
     its gradient in the relay's position: with ``r = q - p`` and ``d^2 = |r|^2 + dz^2``,
     ``dh/dq = -alpha h / d^2 * r`` (from ``h = snr_ref d_ref^alpha (d^2)^(-alpha/2)``)."""
-    snr_ref, d_ref, alpha = params[0], params[1], params[2]
+    snr_ref = params[ChannelParam.SNR_REF]
+    d_ref, alpha = params[ChannelParam.D_REF], params[ChannelParam.ALPHA]
     for k in range(q.shape[0]):
         for i in range(nodes.shape[1]):
             rx = q[k, 0] - nodes[k, i, 0]
@@ -139,8 +143,10 @@ def mean_csi_grad(
 
 @step
 def _mean_snr_of(d: np.ndarray, params: np.ndarray, out: np.ndarray) -> None:
+    snr_ref = params[ChannelParam.SNR_REF]
+    d_ref, alpha = params[ChannelParam.D_REF], params[ChannelParam.ALPHA]
     for j in range(d.shape[0]):
-        out[j] = mean_snr(d[j], params[0], params[1], params[2])
+        out[j] = mean_snr(d[j], snr_ref, d_ref, alpha)
 
 
 @kernel
@@ -216,8 +222,11 @@ class ChannelModel:
 
     @property
     def params(self) -> np.ndarray:
-        """Packed parameters for :func:`link_csi`."""
-        return np.array([self.snr_ref, self.d_ref_m, self.path_loss_exponent, self.range_m])
+        """Packed parameters for :func:`link_csi` and the batches (slots: ChannelParam)."""
+        p = np.empty(len(ChannelParam))
+        p[ChannelParam.SNR_REF], p[ChannelParam.D_REF] = self.snr_ref, self.d_ref_m
+        p[ChannelParam.ALPHA], p[ChannelParam.RANGE] = self.path_loss_exponent, self.range_m
+        return p
 
     def dz2_for(self, altitude_m: float | None = None) -> np.ndarray:
         """Squared altitude differences of the links for a relay at ``altitude_m`` (default the

@@ -247,6 +247,111 @@ LINK_RECORD = tuple(
 )
 
 
+# World models' packed parameters ----------------------------------------------------------
+
+
+class ChannelParam(Layout):
+    """Private: slots of the channel's packed parameters (``ChannelModel.params``, the run
+    state's ``chan``; relaysim.channel): the mean SNR at the reference distance, that distance
+    (m), the path-loss exponent, the range limit D (m)."""
+
+    SNR_REF = auto()
+    D_REF = auto()
+    ALPHA = auto()
+    RANGE = auto()
+
+
+class RateRow(Layout):
+    """Private: the rows of a rate table's compiled form (``RateTable.table``, shape
+    ``(2, modes)``; relaysim.rates): each mode's lowest SNR, its rate (bit/s)."""
+
+    LOWER = auto()
+    RATE = auto()
+
+
+# A learning agent's observation -----------------------------------------------------------
+
+
+class ObsPart(Layout):
+    """Public: the parts of a learning agent's observation vector (relaysim.agent, docs/rl.md),
+    in order. A part's width depends on the run (:func:`obs_width`): the parts in
+    :data:`OBS_PER_LINK` hold their values once per link, ground station first; the values of a
+    part in :data:`OBS_VALUES` are that layout's, of any other part one value named after it;
+    ``energy`` is there only with the energy model on. Frozen whole (tests/test_layout.py): a
+    trained policy depends on every offset, so nothing is ever inserted, moved or appended."""
+
+    csi_db = auto()  # reported CSI in dB / 10
+    position = auto()  # reported position relative to the relay / D (ObsPosition of each link)
+    rate = auto()  # rate chosen from the report / the table's highest rate
+    age = auto()  # age of the report / 10 s, capped at 1
+    heading = auto()  # ObsHeading
+    energy = auto()  # ObsEnergy (energy model on)
+
+
+class ObsPosition(Layout):
+    """Public: one link's values in :attr:`ObsPart.position`."""
+
+    dx = auto()
+    dy = auto()
+
+
+class ObsHeading(Layout):
+    """Public: the values of :attr:`ObsPart.heading`."""
+
+    heading_cos = auto()
+    heading_sin = auto()
+
+
+class ObsEnergy(Layout):
+    """Public: the values of :attr:`ObsPart.energy`: altitude in the band (0 at its bottom, 1 at
+    its top), speed / maximum, state of charge, solar / the panels' power at 1367 W/m2,
+    electrical / (motors' maximum + loads), sine of the sun's elevation."""
+
+    altitude = auto()
+    speed = auto()
+    soc = auto()
+    solar = auto()
+    electrical = auto()
+    sun_sin_elevation = auto()
+
+
+#: The parts of the observation that hold their values once per link.
+OBS_PER_LINK = frozenset({ObsPart.csi_db, ObsPart.position, ObsPart.rate, ObsPart.age})
+#: The parts of more than one value (per link, for a part in :data:`OBS_PER_LINK`), by name.
+OBS_VALUES = {ObsPart.position: ObsPosition, ObsPart.heading: ObsHeading, ObsPart.energy: ObsEnergy}
+
+
+def obs_values(part: ObsPart) -> tuple[str, ...]:
+    """The names of a part's values (of one link's, for a per-link part)."""
+    return OBS_VALUES[part].names() if part in OBS_VALUES else (part.name,)
+
+
+def obs_width(part: ObsPart, n_links: int, energy_on: bool) -> int:
+    """How many values ``part`` holds in a run with ``n_links`` links."""
+    if part is ObsPart.energy and not energy_on:
+        return 0
+    return len(obs_values(part)) * (n_links if part in OBS_PER_LINK else 1)
+
+
+def obs_at(n_links: int, energy_on: bool) -> tuple[int, ...]:
+    """Where each :class:`ObsPart` starts in the observation vector, in order, then the
+    vector's size (so part ``p`` is ``[at[p], at[p + 1])``)."""
+    at = [0]
+    for part in ObsPart:
+        at.append(at[-1] + obs_width(part, n_links, energy_on))
+    return tuple(at)
+
+
+class ActField(Layout):
+    """Public: the values of a learning agent's action (relaysim.agent, docs/rl.md), each in
+    [-1, 1]: the turn, then, with the energy model on only, the speed and the climb rate. Frozen
+    whole, as :class:`ObsPart`."""
+
+    turn = auto()
+    speed = auto()
+    climb = auto()
+
+
 # Constants of a run -----------------------------------------------------------------------
 
 

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from relaysim.compiled import kernel
+from relaysim.layout import RateRow
 
 #: Named tables. Thresholds are the paper's (1.8, 3.6, 7.2); the rates are our assumption.
 NAMED_TABLES: dict[str, tuple[tuple[float, ...], tuple[float, ...]]] = {
@@ -23,10 +24,10 @@ NAMED_TABLES: dict[str, tuple[tuple[float, ...], tuple[float, ...]]] = {
 @kernel
 def mode_of(h: float, table: np.ndarray) -> int:
     """Index of the rate mode for SNR ``h``: the number of thresholds ``<= h``. ``table`` is
-    :attr:`RateTable.table`, row 0 the lower bound of each mode, row 1 its rate."""
+    :attr:`RateTable.table` (rows: RateRow), each mode's lower bound and its rate."""
     m = 0
     for c in range(1, table.shape[1]):  # thresholds ascend, so counting them finds the mode
-        m += h >= table[0, c]  # NOTE: branch-free; an early break was 10x slower here
+        m += h >= table[RateRow.LOWER, c]  # NOTE: branch-free; an early break was 10x slower here
     return m
 
 
@@ -60,8 +61,11 @@ class RateTable:
 
     @property
     def table(self) -> np.ndarray:
-        """``[lower bound of each mode; its rate]``, shape (2, modes): the compiled form."""
-        return np.stack([self.lower_bounds, self.rates_bps])
+        """Each mode's lower bound and its rate, shape (2, modes), rows :class:`RateRow`: the
+        compiled form."""
+        t = np.empty((len(RateRow), self.rates_bps.size))
+        t[RateRow.LOWER], t[RateRow.RATE] = self.lower_bounds, self.rates_bps
+        return t
 
     @property
     def lower_bounds(self) -> np.ndarray:

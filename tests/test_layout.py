@@ -20,13 +20,20 @@ from relaysim.layout import (
     N_OWN,
     VEH_CMD,
     VEH_SLOTS,
+    ActField,
+    ChannelParam,
     CmdField,
     EnergyConst,
     Layout,
     LinkColumn,
     LinkField,
     LinkRow,
+    ObsEnergy,
+    ObsHeading,
+    ObsPart,
+    ObsPosition,
     OwnField,
+    RateRow,
     TraceBase,
     TraceEnergy,
     VehSlot,
@@ -49,7 +56,16 @@ FROZEN = {
         "solar_w", "electrical_w", "sun_elevation_deg",
     ),
     LinkColumn: ("csi", "csi_reported", "rate_bps", "distance_m", "csi_age_s"),
+    # A trained policy depends on these whole (its observation and action sizes are checked,
+    # their order cannot be): nothing may be appended either (test below).
+    ObsPart: ("csi_db", "position", "rate", "age", "heading", "energy"),
+    ObsPosition: ("dx", "dy"),
+    ObsHeading: ("heading_cos", "heading_sin"),
+    ObsEnergy: ("altitude", "speed", "soc", "solar", "electrical", "sun_sin_elevation"),
+    ActField: ("turn", "speed", "climb"),
 }  # fmt: skip
+#: Public layouts frozen whole, not append-only.
+WHOLE = (ObsPart, ObsPosition, ObsHeading, ObsEnergy, ActField)
 
 
 @pytest.mark.parametrize("public", list(FROZEN), ids=lambda c: c.__name__)
@@ -57,6 +73,26 @@ def test_public_layouts_start_with_their_published_names(public):
     frozen = FROZEN[public]
     assert public.names()[: len(frozen)] == frozen
     assert [int(public[name]) for name in frozen] == list(range(len(frozen)))
+
+
+@pytest.mark.parametrize("whole", WHOLE, ids=lambda c: c.__name__)
+def test_the_agents_layouts_are_frozen_whole(whole):
+    assert whole.names() == FROZEN[whole]
+
+
+def test_private_world_parameters_are_named_in_their_packed_order():
+    from relaysim.channel import ChannelModel
+    from relaysim.rates import RateTable
+
+    ch = ChannelModel(7.84, 1000.0, 2.5, 3e5, 0.0, np.zeros(2))
+    p = ch.params
+    assert p.shape == (len(ChannelParam),) == (4,)
+    assert (p[ChannelParam.SNR_REF], p[ChannelParam.D_REF], p[ChannelParam.ALPHA], p[ChannelParam.RANGE]) == (
+        7.84, 1000.0, 2.5, 3e5
+    )  # fmt: skip
+    t = RateTable.from_values((1.8, 3.6), (1.0, 2.0, 4.0)).table
+    assert t.shape == (len(RateRow), 3) == (2, 3)
+    assert list(t[RateRow.LOWER]) == [0.0, 1.8, 3.6] and list(t[RateRow.RATE]) == [1.0, 2.0, 4.0]
 
 
 def test_published_aliases_are_the_layouts():
@@ -165,22 +201,28 @@ def test_the_trace_row_holds_what_its_columns_say(tiny_dict, tmp_path):
 
 #: Files that must index layouts by name.
 LINTED = sorted((ROOT / "relaysim" / "engine").glob("*.py")) + [
+    ROOT / "relaysim" / "agent.py",
+    ROOT / "relaysim" / "channel.py",
+    ROOT / "relaysim" / "rates.py",
     ROOT / "relaysim" / "recorder.py",
     ROOT / "strategies" / "fixed.py",
     ROOT / "strategies" / "capf.py",
     ROOT / "strategies" / "capf_game.py",
     ROOT / "strategies" / "capf_solar.py",
 ]
-#: Legitimately numeric: the two components of a 2-vector, the axes of a shape, the first
-#: item of a queue.
-TWO_VECTORS = {"heading", "relay_xy", "obs_xy", "obs_heading", "h", "xy", "center", "shape", "due"}
-#: Calls whose result is taken apart by position (not a layout of ours).
-CALLS = ("split(", "partition(", "positions(")
+#: Legitimately numeric: the two components of a 2-vector (``z``: the fading's diffuse part,
+#: re and im), the axes of a shape, the first item of a queue.
+TWO_VECTORS = {"heading", "relay_xy", "obs_xy", "obs_heading", "h", "xy", "center", "shape", "due", "z"}
+#: Calls whose result is taken apart by position (not a layout of ours; ``predict``: the
+#: channel's (CSI, distance) pair).
+CALLS = ("split(", "partition(", "positions(", "predict(")
 
 _OFFSET = re.compile(r"\[\s*[A-Za-z_][\w.]*\s*\+\s*\d+\s*\]")  # row[at + 7]
 _DIGIT = re.compile(r"(\w+)\[\s*(\d+)\s*\]")  # veh[3]
 _CALL_DIGIT = re.compile(r"\)\[\s*(\d+)\s*\]")  # stretch_result(st)[0]
 _COLUMN = re.compile(r"\[\s*:\s*,\s*\d+\s*\]")  # trace_rows[:, 0]
+_ROW = re.compile(r"\w\[\s*\d+\s*,")  # table[0, m]
+_SCALED = re.compile(r"\[[^\]:]*?(?<![\w.])\d+\s*\*")  # out[5 * n + 1], out[n + 2 * i]
 
 
 BLANKED = {tokenize.STRING, tokenize.COMMENT, getattr(tokenize, "FSTRING_MIDDLE", tokenize.STRING)}
@@ -205,7 +247,7 @@ def hand_written_indices(source: str) -> list[str]:
     """Lines of ``source`` that index with a hand-written number (see the allow-lists above)."""
     bad = []
     for n, line in enumerate(_code(source), 1):
-        hits = bool(_OFFSET.search(line) or _COLUMN.search(line))
+        hits = any(p.search(line) for p in (_OFFSET, _COLUMN, _ROW, _SCALED))
         for m in _DIGIT.finditer(line):
             if not (m.group(2) in ("0", "1") and m.group(1) in TWO_VECTORS):
                 hits = True
@@ -219,11 +261,16 @@ def hand_written_indices(source: str) -> list[str]:
 
 
 def test_the_lint_catches_hand_written_indices():
-    flagged = "row[at + 7] = 1.0\nx = veh[3]\nrows = stretch_result(st)[0]\ninfo[n + 2] = b\nt = rows[:, 1]\n"
-    assert len(hand_written_indices(flagged)) == 5
+    flagged = (
+        "row[at + 7] = 1.0\nx = veh[3]\nrows = stretch_result(st)[0]\ninfo[n + 2] = b\nt = rows[:, 1]\n"
+        "r = table[1, m]\nout[5 * n] = c\nout[n + 2 * i + 1] = y\nsnr, d = params[0], params[1]\n"
+    )
+    assert len(hand_written_indices(flagged)) == 9
     fine = (
         "row[at + TraceEnergy.soc] = veh[OwnField.soc]\nn = csi.shape[0]\nhx = heading[0]\n"
         "a = '''veh[3]'''  # row[at + 7]\nname = s.split('.')[0]\nv = relay[RelaySlot.X : RelaySlot.Y + 1]\n"
+        "r = table[RateRow.RATE, m]\nx = node_xy[i, 0]\nout[p + N_POSITION * i] = x\n"
+        "y = rows[k2 * 3]\nw = out[1.5 * x]\n"
     )
     assert hand_written_indices(fine) == []
 

@@ -23,6 +23,7 @@ from relaysim.layout import (
     LinkField,
     LinkRow,
     OwnField,
+    RateRow,
     RelaySlot,
     TraceBase,
     TraceEnergy,
@@ -65,7 +66,7 @@ def receive(
         else:
             m = -1
         links[LinkRow.MODE, i] = m
-        rate = table[1, m] if m >= 0 else 0.0
+        rate = table[RateRow.RATE, m] if m >= 0 else 0.0
         links[LinkField.rates_bps, i] = rate
         psi += rate
     return psi, missing
@@ -245,8 +246,12 @@ def account(t_s: float, links: np.ndarray, table: np.ndarray, range_m: float) ->
     for i in range(links.shape[1]):
         m = int(links[LinkRow.MODE, i])
         r = 0.0
-        if m >= 0 and links[LinkRow.D_TRUE, i] <= range_m and links[LinkRow.H_TRUE, i] >= table[0, m]:
-            r = table[1, m]
+        if (
+            m >= 0
+            and links[LinkRow.D_TRUE, i] <= range_m
+            and links[LinkRow.H_TRUE, i] >= table[RateRow.LOWER, m]
+        ):
+            r = table[RateRow.RATE, m]
         links[LinkRow.RATE_TRUE, i] = r
         links[LinkRow.RATE_SUM, i] += r
         links[LinkRow.AGE, i] = t_s - links[LinkField.csi_time_s, i]
