@@ -27,6 +27,7 @@ from relaysim.contract import CONTROLS, PACKED, STEER, call_kernel, contract_of,
 from relaysim.energy import EnergyModel
 from relaysim.layout import CmdField, LinkField, OwnField
 from relaysim.rates import RateTable
+from relaysim.wind import WindField
 
 #: What a strategy sees of the relay's energy state, the first fields of ``Observation.energy``
 #: (and a controls kernel's whole ``energy`` argument). Without the energy model the altitude and
@@ -59,6 +60,11 @@ class StrategyContext:
     #: The airframe, battery and panels and their equations (relaysim.energy.EnergyModel) when
     #: the scenario's energy model is on; None for the paper's massless point.
     energy: EnergyModel | None = None
+    #: The forecast: the scenario's mean wind (the ``wind:`` section's mean, ``times`` (T,) and
+    #: ``levels`` (T, L, 3) [altitude_m, east, north], read-only; evaluate it with
+    #: ``relaysim.wind.table_wind``), what a relay's operator would have from a weather model:
+    #: no gusts, no estimate error. None in still air (no ``wind:`` section).
+    wind_forecast: WindField | None = None
 
 
 @dataclass(frozen=True, slots=True)

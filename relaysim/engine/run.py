@@ -42,6 +42,7 @@ from relaysim.loading import scenario_from_dict
 from relaysim.recorder import Recorder
 from relaysim.scenario import Scenario
 from relaysim.strategy import FusedDecide, InfoBuffer, Oracle, StrategyContext, info_number
+from relaysim.wind import WindField
 
 
 @dataclass(frozen=True, slots=True)
@@ -113,7 +114,20 @@ def make_context(scenario: Scenario, world: World | None = None, *, oracle: bool
         design_turn_rate_rad_s=r.design_turn_rate_rad_s,
         oracle=known,
         energy=energy_model(scenario),
+        wind_forecast=wind_forecast(scenario),
     )
+
+
+def wind_forecast(scenario: Scenario) -> WindField | None:
+    """The scenario's mean wind as a strategy may know it (``ctx.wind_forecast``, read-only):
+    no gusts, no estimate error; None in still air (no ``wind:`` section)."""
+    w = scenario.wind
+    if w is None:
+        return None
+    f = w.field(scenario.start_datetime if scenario.start_utc is not None else None)
+    times, levels = np.array(f.times, dtype=np.float64), np.array(f.levels, dtype=np.float64)
+    times.flags.writeable = levels.flags.writeable = False
+    return WindField(times, levels)
 
 
 def energy_model(scenario: Scenario) -> EnergyModel | None:
@@ -332,7 +346,7 @@ def wind_summary(world: World) -> dict[str, float | bool]:
         # Time with the wind at least the airspeed: the relay cannot hold its ground then.
         "wind_over_airspeed_s": over,
         "relay_blown_away": over > 0.0,
-        "mean_ground_speed_mps": float(w[WindSlot.GROUND_SUM]) / max(1, world.periods_done),
+        "mean_ground_speed_mps": float(w[WindSlot.GROUND_SUM]) / (max(1, world.periods_done) * world.dt_s),
     }
 
 
