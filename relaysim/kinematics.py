@@ -29,8 +29,9 @@ def steer(hx: float, hy: float, dx: float, dy: float, max_turn_rad: float) -> tu
 
 
 @kernel
-def turn(hx: float, hy: float, dx: float, dy: float, max_turn_rad: float) -> tuple[float, float, float]:
-    """:func:`steer`, and the signed angle turned (radians, positive counter-clockwise)."""
+def unit(dx: float, dy: float) -> tuple[float, float]:
+    """The unit vector of ``(dx, dy)`` (finite, non-zero): divided by ``sqrt(dx^2 + dy^2)``, not
+    ``hypot`` (several times slower here, and a turn's arithmetic has always been this)."""
     norm = math.sqrt(dx * dx + dy * dy)
     if not (1e-150 < norm < 1e150):
         # NOTE: squaring overflows (1e308) or underflows (5e-324) here: scale first. Only on
@@ -38,7 +39,13 @@ def turn(hx: float, hy: float, dx: float, dy: float, max_turn_rad: float) -> tup
         m = max(abs(dx), abs(dy))
         dx, dy = dx / m, dy / m
         norm = math.sqrt(dx * dx + dy * dy)
-    ux, uy = dx / norm, dy / norm
+    return dx / norm, dy / norm
+
+
+@kernel
+def turn(hx: float, hy: float, dx: float, dy: float, max_turn_rad: float) -> tuple[float, float, float]:
+    """:func:`steer`, and the signed angle turned (radians, positive counter-clockwise)."""
+    ux, uy = unit(dx, dy)
     delta = math.atan2(hx * uy - hy * ux, hx * ux + hy * uy)
     if abs(delta) <= max_turn_rad:
         return ux, uy, delta
@@ -60,14 +67,23 @@ def air_heading(dx: float, dy: float, we: float, wn: float, v: float) -> tuple[f
     ``ok`` is False when the track cannot be flown: the crosswind is at least the airspeed
     (``|p| >= v``; then it heads straight into the crosswind, ``-v p / |p|``), or a headwind
     leaves no forward ground speed (``a + w.u <= 0``; the heading is still ``a u - p``).
-    ``(dx, dy)`` must be finite and non-zero (as for :func:`steer`); ``v > 0``."""
-    norm = math.hypot(dx, dy)
-    ux, uy = dx / norm, dy / norm
-    along = we * ux + wn * uy
-    px, py = we - along * ux, wn - along * uy
+    ``(dx, dy)`` must be finite and non-zero (as for :func:`steer`); ``v > 0``.
+
+    Computed on ``d = (dx, dy)`` itself, not on ``u``: ``p = w - (w.d / |d|^2) d`` and
+    ``a u = sqrt((v^2 - |p|^2) / |d|^2) d``, one square root where normalising first takes two
+    (every decision in wind)."""
+    n2 = dx * dx + dy * dy
+    if not (1e-300 < n2 < 1e300):
+        # NOTE: squaring overflows or underflows here: scale first (only on this rare path).
+        m = max(abs(dx), abs(dy))
+        dx, dy = dx / m, dy / m
+        n2 = dx * dx + dy * dy
+    wd = we * dx + wn * dy
+    k = wd / n2
+    px, py = we - k * dx, wn - k * dy
     cross2 = px * px + py * py
     if cross2 >= v * v:
         c = math.sqrt(cross2)
         return -v * px / c, -v * py / c, False
-    a = math.sqrt(v * v - cross2)
-    return a * ux - px, a * uy - py, a + along > 0.0
+    s = math.sqrt((v * v - cross2) / n2)
+    return s * dx - px, s * dy - py, s * n2 + wd > 0.0

@@ -410,11 +410,13 @@ class EnergyConst(Layout):
 class WindSlot(Layout):
     """Private: slots of the run's wind state (``RunState.wind``, docs/model.md, "Wind"): the
     true wind of the current period and the relay's estimate of it, the mean cached for the
-    altitude ``Z_AT`` (a mean constant in time), the control period (s), the ground speed of the
-    latest period, the run's sums: time with the wind at least the airspeed, ground speed, and
+    altitude ``Z_AT`` (a mean constant in time), the control period (s), the ground distance of
+    the latest period (m), the run's sums: time with the wind at least the airspeed, ground
+    distance, and
     what lets a period whose wind cannot have changed skip it (relaysim.wind.wind_held):
-    ``SPEED`` ``|(E, N)|``, the absolute gust and estimate-error sample indices ``G_AT``,
-    ``R_AT`` the wind was made from and ``STEADY`` (1.0: the mean is constant in time)."""
+    ``SPEED`` ``|(E, N)|``, the window ``[FROM_US, UNTIL_US)`` (µs) in which the gust and
+    estimate-error samples the wind was made from hold and ``STEADY`` (1.0: the mean is
+    constant in time)."""
 
     E = auto()
     N = auto()
@@ -428,8 +430,8 @@ class WindSlot(Layout):
     T_OVER = auto()
     GROUND_SUM = auto()
     SPEED = auto()
-    G_AT = auto()
-    R_AT = auto()
+    FROM_US = auto()
+    UNTIL_US = auto()
     STEADY = auto()
 
 

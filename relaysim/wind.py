@@ -354,24 +354,36 @@ NO_STEP_US = 2**62
 
 
 @kernel
-def wind_held(w: np.ndarray, z: float, g: int, r: int) -> bool:
-    """True when the wind of this period is the one in ``w`` already: the mean is constant in
-    time (``STEADY``) and cached for altitude ``z``, and ``g``, ``r`` (absolute gust and
-    estimate-error sample indices) are the samples it was made from. Then :func:`wind_now`
-    would compute the same numbers, so it need not run (nor its tables be loaded)."""
+def wind_held(w: np.ndarray, z: float, t_us: int) -> bool:
+    """True when the wind of the period at ``t_us`` is the one in ``w`` already: the mean is
+    constant in time (``STEADY``) and cached for altitude ``z``, and ``t_us`` lies in the window
+    ``[FROM_US, UNTIL_US)`` in which the gust and estimate-error samples it was made from hold
+    (:func:`sample_window`). Then :func:`wind_now` would compute the same numbers, so it need not
+    run (nor its tables be loaded, nor the samples' indices be divided out)."""
     steady = w[WindSlot.STEADY] != 0.0
-    return steady and z == w[WindSlot.Z_AT] and g == w[WindSlot.G_AT] and r == w[WindSlot.R_AT]
+    return steady and z == w[WindSlot.Z_AT] and w[WindSlot.FROM_US] <= t_us < w[WindSlot.UNTIL_US]
 
 
 @kernel
-def wind_now(w: np.ndarray, times: np.ndarray, levels: np.ndarray, gust: np.ndarray, g: int, g_at: int,
-             err: np.ndarray, r: int, r_at: int, t: float, z: float, own: np.ndarray) -> None:  # fmt: skip
+def sample_window(t_us: int, step_us: int) -> tuple[int, int, int]:
+    """(index, from, until): the absolute index of the sample of a stream drawn every ``step_us``
+    that holds at ``t_us``, and the window ``[from, until)`` (µs) it holds in. A part not drawn
+    (``NO_STEP_US``) is sample 0 for ever, without a division."""
+    if step_us == NO_STEP_US:
+        return 0, 0, NO_STEP_US
+    i = t_us // step_us
+    return i, i * step_us, (i + 1) * step_us
+
+
+@kernel
+def wind_now(w: np.ndarray, times: np.ndarray, levels: np.ndarray, gust: np.ndarray, g: int,
+             err: np.ndarray, r: int, t: float, z: float, own: np.ndarray) -> None:  # fmt: skip
     """The wind of the period that starts at time ``t`` at altitude ``z``: the mean
     (:func:`table_wind`; a mean constant in time is computed once per altitude and cached in
     ``w``) plus gust sample ``gust[g]``, into ``w[E], w[N]`` (and its speed into ``w[SPEED]``,
     again only when it changed); the relay's estimate, that plus ``err[r]``, into ``w[EST_E],
     w[EST_N]`` and what the strategy sees (``own``'s ``wind_east_mps, wind_north_mps``).
-    ``g_at``, ``r_at``: the samples' absolute indices, kept for :func:`wind_held`."""
+    The caller keeps the window the samples hold in (:func:`wind_held`)."""
     if times.shape[0] == 1:
         if z != w[WindSlot.Z_AT]:
             w[WindSlot.MEAN_E], w[WindSlot.MEAN_N] = mean_wind(levels[0], z)
@@ -388,7 +400,6 @@ def wind_now(w: np.ndarray, times: np.ndarray, levels: np.ndarray, gust: np.ndar
     en = n + err[r, 1]
     w[WindSlot.EST_E], w[WindSlot.EST_N] = ee, en
     own[OwnField.wind_east_mps], own[OwnField.wind_north_mps] = ee, en
-    w[WindSlot.G_AT], w[WindSlot.R_AT] = g_at, r_at
 
 
 @kernel
@@ -400,13 +411,15 @@ def wind_seen(w: np.ndarray, own: np.ndarray) -> None:
 @kernel
 def drift(relay: np.ndarray, w: np.ndarray, airspeed: float) -> None:
     """After the period's flight through the air: the air carries the relay ``wind * dt`` (an
-    addition of its own after the move along the heading), then the period's ground speed and
-    the run's sums (ground speed; time with the wind, ``w[SPEED]``, at least the airspeed)."""
+    addition of its own after the move along the heading), then the distance it made over the
+    ground this period and the run's sums (ground distance; time with the wind, ``w[SPEED]``, at
+    least the airspeed). Speeds are that distance over ``dt``, divided only where they are read
+    (:func:`record_wind`, the summary): a division every period costs more than the rest here."""
     dt = w[WindSlot.DT]
     relay[RelaySlot.X] += w[WindSlot.E] * dt
     relay[RelaySlot.Y] += w[WindSlot.N] * dt
-    x, y = relay[RelaySlot.X], relay[RelaySlot.Y]
-    ground = math.hypot(x - relay[RelaySlot.X0], y - relay[RelaySlot.Y0]) / dt
+    gx, gy = relay[RelaySlot.X] - relay[RelaySlot.X0], relay[RelaySlot.Y] - relay[RelaySlot.Y0]
+    ground = math.sqrt(gx * gx + gy * gy)  # NOTE: not hypot, several times slower here
     w[WindSlot.GROUND] = ground
     w[WindSlot.GROUND_SUM] += ground
     if w[WindSlot.SPEED] >= airspeed:
@@ -420,14 +433,15 @@ def record_wind(w: np.ndarray, row: np.ndarray, at: int) -> None:
     row[at + TraceWind.wind_north_mps] = w[WindSlot.N]
     row[at + TraceWind.wind_est_east_mps] = w[WindSlot.EST_E]
     row[at + TraceWind.wind_est_north_mps] = w[WindSlot.EST_N]
-    row[at + TraceWind.ground_speed_mps] = w[WindSlot.GROUND]
+    row[at + TraceWind.ground_speed_mps] = w[WindSlot.GROUND] / w[WindSlot.DT]
 
 
 def new_wind_state(dt_s: float, steady: bool = False) -> np.ndarray:
     """A run's wind slots before its first period (no mean cached yet, no samples used, sums
     zero; the wind (0, 0), of speed 0). ``steady``: the mean is constant in time."""
     w = np.zeros(len(WindSlot))
-    w[WindSlot.Z_AT] = w[WindSlot.G_AT] = w[WindSlot.R_AT] = np.nan
+    w[WindSlot.Z_AT] = np.nan
+    w[WindSlot.FROM_US] = w[WindSlot.UNTIL_US] = 0.0  # an empty window: nothing held
     w[WindSlot.DT] = dt_s
     w[WindSlot.STEADY] = 1.0 if steady else 0.0
     return w

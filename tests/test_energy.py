@@ -386,4 +386,3 @@ def test_the_run_summary_shows_the_energy_figures(tmp_path):
     for text in ("battery state of charge", "start 1.00, least 0.00", "energy-neutral", "battery first empty",
                  "relay lost (below its floor)", "periods flown"):  # fmt: skip
         assert text in r.output, r.output
-

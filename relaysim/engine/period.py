@@ -42,8 +42,18 @@ from relaysim.engine.kernels import (
     sense_at,
 )
 from relaysim.engine.state import INVALID_HEADING, RELAY_LOST
-from relaysim.layout import ENERGY_AT, CmdField, LinkField, LinkRow, OwnField, RelaySlot, VehSlot, wind_at
-from relaysim.wind import NO_STEP_US, drift, record_wind, wind_held, wind_now, wind_seen
+from relaysim.layout import (
+    ENERGY_AT,
+    CmdField,
+    LinkField,
+    LinkRow,
+    OwnField,
+    RelaySlot,
+    VehSlot,
+    WindSlot,
+    wind_at,
+)
+from relaysim.wind import drift, record_wind, sample_window, wind_held, wind_now, wind_seen
 
 #: Where the wind columns start in a trace row, with the energy model off and on.
 WIND_AT, WIND_AT_ENERGY = wind_at(False), wind_at(True)
@@ -100,18 +110,19 @@ def before_decision(st, tick):
     (ready, psi_k, psi_k-1): the strategy decides only when every node has reported. In wind,
     first the period's wind (true and as the relay estimates it, at its current altitude)."""
     if st.wind_on:
-        # NOTE: the tables are loaded only when the wind may have changed (wind_held): loading
-        # five arrays from the state every period costs reference counting in compiled code.
-        # A part not drawn (step NO_STEP_US, far beyond any run) is always in sample 0: no division.
+        # NOTE: the tables are loaded and the sample indices divided out only when the wind may
+        # have changed (wind_held): loading five arrays and two divisions every period cost more
+        # than the rest of the wind.
         t_us = tick * st.dt_us
-        g = 0 if st.gust_us == NO_STEP_US else t_us // st.gust_us
-        r = 0 if st.west_us == NO_STEP_US else t_us // st.west_us
         z, w = st.veh[OwnField.altitude_m], st.wind
-        if wind_held(w, z, g, r):
+        if wind_held(w, z, t_us):
             wind_seen(w, st.veh)
         else:
-            wind_now(w, st.wind_times, st.wind_levels, st.gust_block, g - st.gust_first, g,
-                     st.west_block, r - st.west_first, r, t_us / 1e6, z, st.veh)  # fmt: skip
+            g, g_from, g_until = sample_window(t_us, st.gust_us)
+            r, r_from, r_until = sample_window(t_us, st.west_us)
+            wind_now(w, st.wind_times, st.wind_levels, st.gust_block, g - st.gust_first, st.west_block,
+                     r - st.west_first, t_us / 1e6, z, st.veh)  # fmt: skip
+            w[WindSlot.FROM_US], w[WindSlot.UNTIL_US] = max(g_from, r_from), min(g_until, r_until)
     if st.true_tick != tick:
         j = tick - st.block_start
         links = st.links

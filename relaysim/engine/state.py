@@ -17,6 +17,8 @@ declared by name in :mod:`relaysim.layout`.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 from numba import types
 from numba.core import cgutils
@@ -26,6 +28,9 @@ from numba.extending import intrinsic
 from relaysim.compiled import step
 from relaysim.contract import CONTROLS, N_LINK_FIELDS, PACKED, STEER
 from relaysim.layout import VEH_CMD, VEH_SLOTS, FloatConst, IntConst, LinkField
+
+if TYPE_CHECKING:
+    from relaysim.engine.world import Measured
 
 #: ``status`` after a stretch: every period ran, the decision of the last one was invalid, or
 #: the relay fell below its floor altitude in the last one (the run ends, results kept).
@@ -151,7 +156,8 @@ def _borrowed(typingctx, arr):
         return None
 
     def codegen(context, builder, sig, args):
-        view = context.make_array(arr)(context, builder, value=args[0])
+        (value,) = args
+        view = context.make_array(arr)(context, builder, value=value)
         view.meminfo = cgutils.get_null_value(view.meminfo.type)
         return view._getvalue()
 
@@ -220,7 +226,7 @@ def new_state(
     relay: np.ndarray,
     links: np.ndarray,
     node_rep: np.ndarray,
-    measured: tuple,
+    measured: Measured,
     decide,
     params: np.ndarray,
     info: np.ndarray,
@@ -240,8 +246,8 @@ def new_state(
     n = dz2.shape[0]
     owned = dict(
         ints=ints, floats=floats, dz2=dz2, chan=chan, table=table, relay=relay, links=links,
-        node_rep=node_rep, meas_tick=measured[0], meas_csi=measured[1], meas_d=measured[2],
-        meas_xy=measured[3], meas_recv=measured[4], params=params, info=info, trace_out=trace_out,
+        node_rep=node_rep, meas_tick=measured.tick, meas_csi=measured.csi, meas_d=measured.distance,
+        meas_xy=measured.node_xy, meas_recv=measured.received, params=params, info=info, trace_out=trace_out,
         links_out=links_out, node_block=np.zeros((0, n, 2)), fade_block=np.zeros((0, n)),
         gain_block=np.zeros((0, n)), recv_block=np.zeros((0, n), dtype=np.bool_),
         node_alt=node_alt, econst=econst, veh=veh, eobs=eobs, csi_buf=np.empty(n),
