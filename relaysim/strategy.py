@@ -241,6 +241,17 @@ class FusedDecide(NamedTuple):
     kernel: object
     params: np.ndarray
     info: InfoBuffer
+    #: Optional: a Python step the engine calls at the strategy's first decision and then every
+    #: ``replan_every`` control periods (at the first period at or after the one due at which it
+    #: decides), before the kernel decides that period, with that period's :class:`Observation`.
+    #: It may change ``params`` and ``info`` in place, nothing else the kernel sees: a planner
+    #: that thinks slowly in Python and flies fast in compiled code (docs/plugins.md).
+    replan: Callable[[Observation], None] | None = None
+    replan_every: int = 0
+
+
+#: ``KernelStrategy.replan_every_periods`` for a strategy that never replans.
+NO_REPLAN = None
 
 
 class KernelStrategy:
@@ -263,10 +274,32 @@ class KernelStrategy:
     name: ClassVar[str]
     kernel: ClassVar[Any]
     info_keys: ClassVar[tuple[str, ...]] = ()
+    #: Replan in Python (:meth:`replan`) at the first decision and then every this many control
+    #: periods; None (the default): never. Set it on the instance (in ``__init__`` or ``setup``)
+    #: when it depends on the parameters or the run.
+    replan_every_periods: int | None = NO_REPLAN
 
     def setup(self, ctx: StrategyContext) -> np.ndarray:
         """The kernel's ``params`` for this run (default: none)."""
         return np.zeros(0)
+
+    def replan(self, obs: Observation) -> None:
+        """Think slowly (optional; see ``replan_every_periods``): change :attr:`params` (and the
+        info array, ``self.info``) in place from ``obs``. Called, in both modes, at the first
+        period the strategy decides and then at the first decision at or after every
+        ``replan_every_periods`` periods since the previous replan, before the kernel decides
+        that period; never in between, so the kernel flies with what the latest replan left."""
+
+    @property
+    def params(self) -> np.ndarray:
+        """The kernel's ``params`` array for this run (what :meth:`setup` returned, as float64):
+        change it in place, never rebind it."""
+        return self._params
+
+    @property
+    def info(self) -> InfoBuffer:
+        """The info buffer the kernel (and :meth:`replan`) fill."""
+        return self._info
 
     def keys(self, ctx: StrategyContext) -> tuple[str, ...]:
         """The info keys the kernel fills, in order (default: ``info_keys``)."""
@@ -282,8 +315,26 @@ class KernelStrategy:
         self._seen: tuple = ()  # the observation's arrays the entry point was checked for
         self._arrays: tuple = ()  # the kernel's array arguments made from them (the same arrays)
         self._commanded = True  # the latest call may have left commands in self._command
+        every = self.replan_every_periods
+        if every is not None and (isinstance(every, bool) or not isinstance(every, int) or every < 1):
+            raise ValueError(
+                f"replan_every_periods must be a whole number of periods >= 1 or None, got {every!r:.60}"
+            )
+        #: The first tick at which the next replan is due (None: never).
+        self._replan_at: int | None = None if every is None else 0
+
+    def _replan_if_due(self, obs: Observation) -> None:
+        """Event mode's half of the replan schedule (the engine's fused loop keeps the other)."""
+        if self._replan_at is not None and obs.tick >= self._replan_at:
+            params = self._params
+            self.replan(obs)
+            if self._params is not params:
+                raise TypeError(f"strategy '{self.name}': replan() rebound params; change it in place")
+            self._replan_at = obs.tick + self.replan_every_periods
 
     def decide(self, obs: Observation) -> Decision:
+        if self._replan_at is not None:
+            self._replan_if_due(obs)
         # NOTE: the engine passes the same buffers every period; calling the compiled entry point
         # for their (checked) types skips about a microsecond of numba's dispatch. Other
         # observations go through relaysim.contract.call_kernel, which makes what is missing.
@@ -357,7 +408,17 @@ class KernelStrategy:
         return out
 
     def fused(self) -> FusedDecide:
-        return FusedDecide(type(self).kernel, self._params, self._info)
+        if self.replan_every_periods is None:
+            return FusedDecide(type(self).kernel, self._params, self._info)
+        return FusedDecide(type(self).kernel, self._params, self._info, self._replan_fused,
+                           self.replan_every_periods)  # fmt: skip
+
+    def _replan_fused(self, obs: Observation) -> None:
+        """Fused mode's replan (the engine calls it when due): the same checks as event mode's."""
+        params = self._params
+        self.replan(obs)
+        if self._params is not params:
+            raise TypeError(f"strategy '{self.name}': replan() rebound params; change it in place")
 
 
 #: (time_s, relay_xy, heading, node_xy, energy, links) of an Observation, in one call: by name,

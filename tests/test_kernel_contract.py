@@ -356,9 +356,11 @@ def test_a_kernel_is_called_from_a_hand_built_observation(packed):
                       np.array([1.0, 2.0, 4.0]), 7.0, 5.0, np.array([18_000.0, 25.0]))  # fmt: skip
     info, command = np.zeros(6), np.zeros(3)
     assert call_kernel(PACKED, packed.packed_north, obs, np.array([21.0]), info, command) == (0.0, 1.0)
+    from relaysim.contract import N_LINK_FIELDS
     from relaysim.layout import N_OWN
 
-    assert info.tolist() == [18_000.0, 7.0, 5.0, 7.0, float(N_OWN), 3.0]  # rates 1 + 2 + 4
+    # rates 1 + 2 + 4; every OwnField slot and every LinkField row (whatever their number)
+    assert info.tolist() == [18_000.0, 7.0, 5.0, 7.0, float(N_OWN), float(N_LINK_FIELDS)]
     assert command[0] == 21.0 and np.isnan(command[1:]).all()  # nan (hold) unless set
 
 
