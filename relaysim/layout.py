@@ -456,3 +456,4 @@ class Stretch(Layout):
     fail_dx = auto()
     fail_dy = auto()
     decided = auto()  # the strategy has decided at least once
+    replan = auto()  # the stretch stopped before a period at which the strategy replans

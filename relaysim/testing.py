@@ -384,9 +384,20 @@ def _kernel_decisions(factory, params, s: Scenario, observations: list[Observati
     contract = contract_of(kernel) or STEER  # build_world refused any other
     command = np.full(len(CmdField), np.nan)
     decisions = []
+    due = 0  # a replan step is called as fused mode calls it: at the first decision, then on schedule
     for obs in observations:
         before = _copies(obs)
         command[:] = np.nan  # a steer kernel's: never set
+        if fused.replan is not None and obs.tick >= due:
+            try:
+                fused.replan(obs)
+            except Exception as exc:  # noqa: BLE001
+                problems.append(f"replan raised {type(exc).__name__}: {exc} (observation {obs.tick})")
+                return None
+            if _written(before, obs):
+                problems.append(f"replan wrote into the observation's arrays (observation {obs.tick})")
+                return None
+            due = obs.tick + fused.replan_every
         try:
             dx, dy = call_kernel(contract, kernel, obs, kparams, info, command)
         except Exception as exc:  # noqa: BLE001

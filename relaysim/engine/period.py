@@ -262,7 +262,9 @@ def post_pre(st, tick, dx, dy, decided, then, speed, climb, target):
 def run_stretch(st, k, k_end, skip_csi, csi_at_end):
     """Periods ``k .. k_end-1`` with the decision kernel ``st.decide``, then (``csi_at_end``)
     the CSI phase of ``k_end``; ``skip_csi``: the CSI phase of ``k`` has run already. Stops
-    early after a period whose decision was invalid. Returns the first period not run."""
+    early after a period whose decision was invalid, and before (after its CSI phase) the first
+    period at or after ``st.replan_next`` at which the strategy decides (``st.replan_stop``:
+    Python replans, then the stretch goes on from there). Returns the first period not run."""
     relay, links = st.relay, st.links
     # Views made once: making them every period costs reference counting in compiled code.
     relay_xy, heading = relay[RelaySlot.X : RelaySlot.Y + 1], relay[RelaySlot.HX : RelaySlot.HY + 1]
@@ -287,6 +289,9 @@ def run_stretch(st, k, k_end, skip_csi, csi_at_end):
         if tick == k_end:
             break  # csi_at_end: deliveries are due before this period's control
         ready, psi, prev = before_decision(st, tick)
+        if ready and tick >= st.replan_next:  # the strategy replans in Python first
+            st.replan_stop = True
+            break
         dx = dy = 0.0
         if ready:
             if contract == PACKED_CODE:

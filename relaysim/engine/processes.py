@@ -41,6 +41,7 @@ from relaysim.engine.state import (
     observation_arrays,
     reset_stretch,
     set_recording,
+    set_replan,
     stretch_result,
 )
 from relaysim.engine.world import BLOCK_PERIODS, World
@@ -370,7 +371,7 @@ def control(
             except BaseException:
                 flush(stretch_result(st)[Stretch.rows])  # keep what was recorded before the failure
                 raise
-            rows, measured, status, fail_dx, fail_dy, decided = stretch_result(st)
+            rows, measured, status, fail_dx, fail_dy, decided, replanning = stretch_result(st)
             if keys is None and known is not None and (decided or status == INVALID_HEADING):
                 start_columns(known)  # fused mode: the kernel decided (an invalid heading too)
             world.periods_done = k_stop
@@ -382,6 +383,11 @@ def control(
                 raise invalid_heading(strategy_name, k_stop, fail_dx, fail_dy)
             for m in range(measured):
                 deliveries.send(*world.measured.report(m, dt_us))
+            if replanning:  # stopped before period k_stop's control (its CSI phase has run)
+                replan(world, k_stop, strategy_name)
+                k, skip_csi = k_stop, True
+                yield At(env, k * dt_us - now, CONTROL)
+                continue
             k, skip_csi = k_stop, csi_at_end
             yield At(env, k * dt_us - now, CONTROL if csi_at_end else CSI)
         world.periods_done = periods
@@ -392,6 +398,24 @@ def control(
             keys = ()
             for trace, links in held:
                 recorder.append(trace, links, ())
+
+
+def replan(world: World, tick: int, strategy_name: str) -> None:
+    """Fused mode: the strategy's replan step (relaysim.strategy.FusedDecide.replan) before the
+    control of ``tick``, with the observation event mode's ``decide`` would see there; the next
+    is due ``replan_every`` periods on."""
+    assert world.replan is not None
+    st = world.state
+    ready, psi, prev = period.pre(st, tick, False)  # the period's link state (again: the same)
+    assert ready, "a stretch stops for a replan only where the strategy decides"
+    relay_xy, heading, node_rep, csi_rep, csi_time, rates_rep, energy, links = observation_arrays(st)
+    obs = Observation(tick, tick * world.dt_us / US, relay_xy, heading, node_rep, csi_rep, csi_time,
+                      rates_rep, psi, prev, energy, links)  # fmt: skip
+    try:
+        world.replan(obs)
+    except PLUGIN_ERRORS as exc:
+        raise StrategyRuntimeError(strategy_name, tick, f"replan: {type(exc).__name__}: {exc}") from exc
+    set_replan(st, tick + world.replan_every)
 
 
 def _commands(speed, climb, target) -> tuple[float, float, float]:

@@ -20,7 +20,7 @@ from relaysim.energy import EnergyModel
 from relaysim.engine import processes as P
 from relaysim.engine.decision import bind_decision
 from relaysim.engine.period import run_stretch
-from relaysim.engine.state import set_recording, totals
+from relaysim.engine.state import set_recording, set_replan, totals
 from relaysim.engine.world import (
     BLOCK_PERIODS,
     STREAM_STRATEGY,
@@ -405,6 +405,20 @@ def build_world(s: Scenario, strat, name: str, mode: str) -> tuple[World, tuple[
     world = World(s, decide=bound, params=params, info_size=len(info))
     set_recording(world.state, world.trace_out, world.links_out, info)
     world.info = info
+    if fused.replan is not None:
+        if params is not fused.params:
+            raise StrategyLoadError(
+                f"strategy '{name}': with a replan step, FusedDecide.params must be a 1-D float64 "
+                "C-contiguous array (the one replan changes in place)"
+            )
+        every = fused.replan_every
+        if not callable(fused.replan) or isinstance(every, bool) or not isinstance(every, int) or every < 1:
+            raise StrategyLoadError(
+                f"strategy '{name}': FusedDecide.replan must be callable and replan_every a whole "
+                f"number of periods >= 1, got {every!r:.60}"
+            )
+        world.replan, world.replan_every = fused.replan, every
+        set_replan(world.state, 0)  # at the first decision
     return world, tuple(fused.info)
 
 

@@ -32,6 +32,9 @@ from relaysim.layout import VEH_CMD, VEH_SLOTS, FloatConst, IntConst, LinkField
 if TYPE_CHECKING:
     from relaysim.engine.world import Measured
 
+#: ``replan_next`` of a strategy that never replans: beyond any run.
+NO_REPLAN_TICK = 2**62
+
 #: ``status`` after a stretch: every period ran, the decision of the last one was invalid, or
 #: the relay fell below its floor altitude in the last one (the run ends, results kept).
 OK, INVALID_HEADING, RELAY_LOST = 0, 1, 2
@@ -96,6 +99,8 @@ FIELDS = (
     ("status", i8),
     ("fail_dx", f8),
     ("fail_dy", f8),
+    ("replan_next", i8),  # a stretch stops before the first decision at or after this tick (replan)
+    ("replan_stop", b1),  # the latest stretch stopped there
     # The decision kernel (fused mode) and its arrays.
     ("decide", types.FunctionType(DECIDE_SIGNATURE)),
     ("decide_x", types.FunctionType(DECIDE_CONTROLS_SIGNATURE)),
@@ -203,6 +208,7 @@ def _new_state(
     st.prev, st.achieved_sum, st.planned_sum = np.nan, 0.0, 0.0
     st.flow_sum, st.fair_sum = 0.0, 0.0
     st.decided, st.status, st.fail_dx, st.fail_dy = False, 0, 0.0, 0.0
+    st.replan_next, st.replan_stop = NO_REPLAN_TICK, False
     st.decide, st.params, st.info = decide, b(params), b(info)
     st.rows, st.trace_out, st.links_out = 0, b(trace_out), b(links_out)
     st.obs_xy, st.obs_heading, st.obs_node = b(obs_xy), b(obs_heading), b(obs_node)
@@ -322,14 +328,22 @@ def _set_recording(st, trace_out, links_out, info):
 @step
 def reset_stretch(st):
     """Start a stretch: no rows recorded, no reports measured, status OK."""
-    st.rows, st.measured, st.status = 0, 0, 0
+    st.rows, st.measured, st.status, st.replan_stop = 0, 0, 0, False
+
+
+@step
+def set_replan(st, tick):
+    """The strategy replans (in Python) at its first decision at or after ``tick``: a stretch
+    stops before that period (``Stretch.replan``)."""
+    st.replan_next = tick
 
 
 @step
 def stretch_result(st):
     """(rows recorded, reports measured for later delivery, status, failed dx, failed dy,
-    whether the strategy has decided at least once): :class:`~relaysim.layout.Stretch` order."""
-    return st.rows, st.measured, st.status, st.fail_dx, st.fail_dy, st.decided
+    whether the strategy has decided at least once, whether it stopped for a replan):
+    :class:`~relaysim.layout.Stretch` order."""
+    return st.rows, st.measured, st.status, st.fail_dx, st.fail_dy, st.decided, st.replan_stop
 
 
 def observation_arrays(st):

@@ -9,7 +9,8 @@ the relay, the links and the reports. It holds no SimPy objects.
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from collections.abc import Callable
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
@@ -36,6 +37,9 @@ from relaysim.layout import (
 from relaysim.scenario import Scenario
 from relaysim.sun import sun_vector
 from relaysim.wind import GustStream, Samples, new_wind_state
+
+if TYPE_CHECKING:
+    from relaysim.strategy import Observation
 
 #: SeedSequence spawn keys: one independent stream per component and link (never reordered).
 STREAM_FADING, STREAM_CSI_ERROR, STREAM_CSI_LOSS, STREAM_STRATEGY = 1, 2, 3, 4
@@ -207,6 +211,9 @@ class World:
             self.veh[[OwnField.solar_w, OwnField.electrical_w]] = 0.0
             self.veh[OwnField.sun_elevation_deg] = math.degrees(math.asin(min(1.0, max(-1.0, up))))
         self.info = np.full(info_size, np.nan)
+        #: Fused mode: the strategy's replan step and its interval (relaysim.strategy.FusedDecide).
+        self.replan: Callable[[Observation], None] | None = None
+        self.replan_every = 0
         self.trace_out, self.links_out = self.trace_buffers(info_size)
         decide = held(STEER) if decide is None else decide
         # One kernel slot per contract (relaysim.contract): the strategy's, the others hold.
