@@ -458,7 +458,8 @@ def _short_run(factory, params, s: Scenario, problems: list[str]) -> None:
                 problems.append(f"a short run in {mode} mode failed: {exc}")
                 return
             trace = load_results(f"{out}/{mode}", tables=("trace",)).trace
-            traces[mode] = trace.sort_values("tick").reset_index(drop=True)
+            clock = [f"info_{key}" for key in _wall_clock_info(factory) if f"info_{key}" in trace.columns]
+            traces[mode] = trace.drop(columns=clock).sort_values("tick").reset_index(drop=True)
     if len(modes) == 2:
         event, fused = traces["event"], traces["fused"]
         try:

@@ -12,8 +12,9 @@ and a small continuous tie-breaker, because psi itself is piecewise constant. ``
 or ``fair`` replaces the weighted sum by the end-to-end metric of the predicted rates
 (docs/model.md; unweighted; IA's smooth surrogate stays psi-like, its plans are scored on the
 objective). The search region is the disk the relay can reach within ``horizon_s`` at cruise
-speed. Between decisions the relay flies towards the chosen target; the engine applies the same
-turn-rate limit as for CAPF. Each decision records the number of objective evaluations and its
+speed. Between plans the relay flies towards the chosen target (a compiled kernel, so fused mode
+runs the flight in the compiled loop and calls Python only for the plans); the engine applies
+the same turn-rate limit as for CAPF. Each decision records the number of objective evaluations and its
 wall time.
 """
 
@@ -25,7 +26,8 @@ from typing import ClassVar
 
 import numpy as np
 
-from relaysim.strategy import Decision, InfoBuffer, Observation, StrategyContext
+from relaysim.compiled import kernel
+from relaysim.strategy import KernelStrategy, Observation, StrategyContext
 
 INFO_KEYS = ("target_x_m", "target_y_m", "evals", "decision_s", "objective")
 
@@ -139,14 +141,32 @@ def clip_to_disk(q: np.ndarray, center: np.ndarray, radius: float) -> np.ndarray
     return center + rel * scale[..., None]
 
 
-class ModelBasedPlanner:
-    """Base of the built-in model-based planners: replan cadence, timing, flight to the target.
+@kernel
+def fly_to_target(t_s, relay_xy, heading, node_xy, links, own, params, info, command):
+    """The flight between plans (packed contract): towards the target ``params[0:2]``; the
+    current heading once it is (almost) there, within 1 m."""
+    dx = params[0] - relay_xy[0]
+    dy = params[1] - relay_xy[1]
+    if dx * dx + dy * dy < 1.0:
+        return heading[0], heading[1]
+    return dx, dy
 
-    Subclasses implement ``search(objective, center, radius, rng) -> target`` (and may use
-    ``self.ctx``); the objective counts its own evaluations.
+
+class ModelBasedPlanner(KernelStrategy):
+    """Base of the built-in model-based planners: they think slowly and fly fast. The search
+    runs in Python as the strategy's replan step (``relaysim.strategy.KernelStrategy.replan``) at
+    the first decision and then every ``replan_every_periods`` periods; between plans the
+    compiled kernel :func:`fly_to_target` flies towards the target, in both modes (fused mode
+    runs it in the compiled loop and stops only for the plans).
+
+    Subclasses implement ``search(objective, center, radius, obs) -> target`` (and may use
+    ``self.ctx``, ``self.rng`` and ``self._target``, the previous plan); the objective counts its
+    own evaluations.
     """
 
     name: ClassVar[str] = "planner"
+    kernel = fly_to_target
+    info_keys = INFO_KEYS
     wall_clock_info: ClassVar[tuple[str, ...]] = ("decision_s",)  # timing: not repeatable (testing.py)
 
     def __init__(
@@ -164,15 +184,16 @@ class ModelBasedPlanner:
         if not (eps >= 0 and math.isfinite(eps)):
             raise ValueError(f"eps must be a non-negative number, got {eps}")
         self.eps = float(eps)
-        self._info = InfoBuffer(INFO_KEYS)
 
     def reset(self, ctx: StrategyContext) -> None:
         self.ctx = ctx
         self.rng = ctx.rng
         self.radius_m = ctx.relay_speed_mps * self.horizon_s
-        self._info = InfoBuffer(INFO_KEYS)
         self._target: np.ndarray | None = None
-        self._last_plan = -(10**18)
+        super().reset(ctx)
+
+    def setup(self, ctx: StrategyContext) -> np.ndarray:
+        return np.full(2, np.nan)  # the target: set by the first plan, before the first decision
 
     def objective_for(self, obs: Observation) -> Objective:
         """The objective a decision on ``obs`` searches: the latest reported node positions, the
@@ -192,21 +213,10 @@ class ModelBasedPlanner:
     def search(self, objective: Objective, center: np.ndarray, radius: float, obs: Observation):
         raise NotImplementedError
 
-    def decide(self, obs: Observation) -> Decision:
-        info = self._info.array
-        if self._target is None or obs.tick - self._last_plan >= self.replan_every_periods:
-            started = time.perf_counter()
-            self._target, evals, value = self.plan(obs)
-            info[2], info[3], info[4] = evals, time.perf_counter() - started, value
-            info[0], info[1] = self._target
-            self._last_plan = obs.tick
-        return Decision(heading_to(self._target, obs.relay_xy, obs.heading), self._info)
-
-
-def heading_to(target: np.ndarray, relay_xy: np.ndarray, heading: np.ndarray) -> tuple[float, float]:
-    """Direction from the relay to ``target``; the current heading once it is (almost) there."""
-    dx = float(target[0] - relay_xy[0])
-    dy = float(target[1] - relay_xy[1])
-    if dx * dx + dy * dy < 1.0:
-        return float(heading[0]), float(heading[1])
-    return dx, dy
+    def replan(self, obs: Observation) -> None:
+        started = time.perf_counter()
+        self._target, evals, value = self.plan(obs)
+        info = self.info.array
+        info[2], info[3], info[4] = evals, time.perf_counter() - started, value
+        info[0], info[1] = self._target
+        self.params[0], self.params[1] = self._target
