@@ -111,3 +111,33 @@ def test_plugins_doc_energy_examples_run(tmp_path):
     trace = load_results(tmp_path).trace
     assert trace.speed_cmd_mps.iloc[-1] == pytest.approx(1.1 * 21.0046, rel=1e-3)  # 1.1 x stall
     assert trace.climb_mps.iloc[-1] < 0  # on its way down to 16 km
+
+
+def test_plugins_doc_replan_example_replans_on_schedule_in_both_modes(tmp_path, monkeypatch, tiny_dict):
+    import pandas as pd
+
+    from relaysim.engine import simulate
+    from relaysim.results import load_results
+    from relaysim.scenario import apply_override, scenario_from_dict
+    from relaysim.testing import check_strategy
+
+    code = [b for b in blocks("docs/plugins.md", "python") if "def replan" in b][0]
+    (tmp_path / "doc_replan_plugin.py").write_text(code)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    import doc_replan_plugin
+
+    check_strategy(doc_replan_plugin.MidpointPlanner)
+    for item in ("record.every_periods=1", "duration.control_periods=2500", "control_period_s=0.5"):
+        apply_override(tiny_dict, item)
+    s = scenario_from_dict(tiny_dict)
+    every = round(600.0 / s.control_period_s)
+    traces = []
+    for mode in ("event", "fused"):
+        simulate(s, strategy="doc_replan_plugin:MidpointPlanner", mode=mode, out_dir=tmp_path / mode)
+        traces.append(load_results(tmp_path / mode).trace.sort_values("tick").reset_index(drop=True))
+    pd.testing.assert_frame_equal(traces[0], traces[1])
+    # Perfect CSI: the first decision at tick 0, then one replan every 600 s: 1200 periods of
+    # 0.5 s, so at ticks 0, 1200 and 2400.
+    assert every == 1200
+    plans = traces[0].set_index("tick").info_plans
+    assert (plans.loc[:1199] == 1).all() and (plans.loc[1200:2399] == 2).all() and (plans.loc[2400:] == 3).all()
