@@ -140,4 +140,5 @@ def test_plugins_doc_replan_example_replans_on_schedule_in_both_modes(tmp_path, 
     # 0.5 s, so at ticks 0, 1200 and 2400.
     assert every == 1200
     plans = traces[0].set_index("tick").info_plans
-    assert (plans.loc[:1199] == 1).all() and (plans.loc[1200:2399] == 2).all() and (plans.loc[2400:] == 3).all()
+    assert (plans.loc[:1199] == 1).all() and (plans.loc[1200:2399] == 2).all()
+    assert (plans.loc[2400:] == 3).all()
