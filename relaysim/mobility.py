@@ -3,8 +3,12 @@
 Every path answers ``positions(t)`` for an array of times (seconds) with an ``(len(t), 2)`` array
 of horizontal positions in metres, and ``loop_period_s``, the time of one lap. The arc length
 flown by time ``t`` is ``s = (phase * L + speed * t) mod L``; positions are found on the exact
-geometry (a circle by angle, a polyline by its cumulative segment lengths), so there is no drift
-however long the run.
+geometry (a circle by angle, a polyline by its cumulative segment lengths), so no error
+accumulates however long the run.
+
+A mission area may migrate: :class:`Drifting` translates a path's whole shape at a constant ground
+velocity, ``positions(t) = base.positions(t) + drift * t`` (the scenario's ``drift_mps``). Paths
+without it are the bare shapes, computed exactly as before the option existed.
 """
 
 from __future__ import annotations
@@ -157,4 +161,29 @@ class Stationary:
         out = np.empty(t.shape + (2,))
         out[..., 0] = self.xy_m[0]
         out[..., 1] = self.xy_m[1]
+        return out
+
+
+@dataclass(frozen=True, slots=True)
+class Drifting:
+    """A closed path whose whole shape translates at the constant ground velocity ``drift_mps``
+    (east, north; m/s): ``positions(t) = base.positions(t) + drift_mps * t``.
+
+    ``base`` is flown as without drift in a frame that moves with the drift (its ``speed_mps`` is
+    the speed along the shape in that frame; over the ground a UAV flies the vector sum), and
+    ``loop_period_s`` is the base's lap in that frame: positions no longer repeat.
+    """
+
+    base: Circle | Polyline
+    drift_mps: tuple[float, float]
+
+    @property
+    def loop_period_s(self) -> float:
+        return self.base.loop_period_s
+
+    def positions(self, t_s: np.ndarray) -> np.ndarray:
+        t = np.asarray(t_s, dtype=np.float64)
+        out = self.base.positions(t)
+        out[..., 0] += float(self.drift_mps[0]) * t
+        out[..., 1] += float(self.drift_mps[1]) * t
         return out

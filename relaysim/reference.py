@@ -29,7 +29,8 @@ every ``every`` periods. What it leaves out, because fused mode's extra work the
 the report ages, the trace's other columns and writing them. Scenarios with anything else on
 (the energy model, CSI latency, loss or error, a CSI period other than the control period, a
 link budget, a path-loss exponent other than 2, capf parameters beyond ``delta_min_deg`` and
-``angle_rule``) are refused with :class:`ReferenceUnsupported`.
+``angle_rule``, a drifting path: it models fixed paths only) are refused with
+:class:`ReferenceUnsupported`.
 
 Parts 1-2 (positions and fading) run a block of periods at a time and parts 3-5 (the periods'
 arithmetic) after them; :func:`run_reference` times the two apart, in one thread (fused mode
@@ -112,6 +113,8 @@ def inputs_from(s) -> ReferenceInputs:
     params = s.params_for("capf")
     if set(params) - {"delta_min_deg", "angle_rule"}:
         why.append(f"capf parameters {sorted(set(params) - {'delta_min_deg', 'angle_rule'})}")
+    if any(u.path.drift_mps is not None for u in s.mission_uavs):
+        why.append("drifting paths")
     if why:
         raise ReferenceUnsupported(f"the independent reference does not model {', '.join(why)}")
     dt = s.control_period_s

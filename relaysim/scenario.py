@@ -16,7 +16,7 @@ from datetime import UTC, datetime
 from typing import TYPE_CHECKING, Annotated, Any, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import BaseModel, ConfigDict, Field, model_serializer, model_validator
 
 from relaysim.wind import Wind
 
@@ -45,7 +45,33 @@ class _Model(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False, strict=True)
 
 
-class CirclePath(_Model):
+class _Path(_Model):
+    """What every path kind has: the optional drift of its whole shape, a constant ground velocity
+    (east, north; m/s) of at most MAX_SPEED_MPS (docs/model.md, "Mobility"). Absent (None) is
+    left out of the scenario document, so every document, and hash, without it stays what it was."""
+
+    drift_mps: XY | None = None
+
+    @model_validator(mode="after")
+    def _drift_bound(self) -> _Path:
+        if self.drift_mps is not None:
+            speed = math.hypot(*self.drift_mps)
+            if not speed <= MAX_SPEED_MPS:
+                raise ValueError(
+                    f"drift_mps = {list(self.drift_mps)} is a drift of {speed:.6g} m/s, "
+                    f"above {MAX_SPEED_MPS:g} m/s"
+                )
+        return self
+
+    @model_serializer(mode="wrap")
+    def _absent_drift_left_out(self, handler: Any) -> dict[str, Any]:
+        out = handler(self)
+        if self.drift_mps is None:
+            out.pop("drift_mps", None)
+        return out
+
+
+class CirclePath(_Path):
     kind: Literal["circle"]
     center_xy_m: XY
     radius_m: Positive
@@ -54,7 +80,7 @@ class CirclePath(_Model):
     start_phase: Annotated[float, Field(ge=0, lt=1)] = 0.0
 
 
-class RectanglePath(_Model):
+class RectanglePath(_Path):
     kind: Literal["rectangle"]
     center_xy_m: XY
     size_m: tuple[Positive, Positive]
@@ -63,7 +89,7 @@ class RectanglePath(_Model):
     start_phase: Annotated[float, Field(ge=0, lt=1)] = 0.0
 
 
-class PolylinePath(_Model):
+class PolylinePath(_Path):
     kind: Literal["polyline"]
     vertices_m: Annotated[list[XY], Field(min_length=2, max_length=10_000)]
     speed_mps: Speed
