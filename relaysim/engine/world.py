@@ -65,6 +65,8 @@ def build_paths(scenario: Scenario) -> list:
             paths.append(mobility.rectangle(p.center_xy_m, p.size_m, p.speed_mps, p.clockwise, p.start_phase))
         else:
             paths.append(mobility.Polyline(tuple(p.vertices_m), p.speed_mps, p.start_phase))
+        if p.drift_mps is not None:  # the whole shape translating (docs/model.md, "Mobility")
+            paths[-1] = mobility.Drifting(paths[-1], p.drift_mps)
     return paths
 
 
