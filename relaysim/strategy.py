@@ -65,6 +65,9 @@ class StrategyContext:
     #: ``relaysim.wind.table_wind``), what a relay's operator would have from a weather model:
     #: no gusts, no estimate error. None in still air (no ``wind:`` section).
     wind_forecast: WindField | None = None
+    #: The range limit D (m, paper eq. 1): beyond this 3-D distance a link carries nothing (the
+    #: scenario's ``channel.range_m``, known without the channel model; inf: no limit given).
+    range_m: float = math.inf
 
 
 @dataclass(frozen=True, slots=True)

@@ -13,7 +13,8 @@ then flies there from the scenario's start under the same kinematics as every st
 orbits it like ``fixed`` (in wind, over the ground: ``fixed``'s wind-corrected heading; J is the
 channel's, which the wind does not change). The search: a coarse grid over the box that holds
 every node's path (and the start), then Nelder-Mead (scipy) from the best few grid points on J plus a small
-continuous tie-breaker (J is piecewise constant). The transit to the centre is not in J; the
+continuous tie-breaker (J is piecewise constant): strategies/static_search.py, shared with
+``learn-static``. The transit to the centre is not in J; the
 predicted J and the centre go into the run summary (``strategy_center_x_m``, ``strategy_center_y_m``,
 ``strategy_predicted_bps``), with ``fixed``'s mean distance from the orbit circle
 (``strategy_station_error_m``, the transit included).
@@ -29,20 +30,18 @@ import math
 from typing import ClassVar
 
 import numpy as np
-from scipy.optimize import minimize
 
 from relaysim.strategy import StrategyContext
 
 from .fixed import FixedCruise
-from .planning import OBJECTIVES, metric
+from .planning import OBJECTIVES
+from .static_search import search_center, time_average
 
 #: Sampling finer than a millisecond changes nothing (the nodes move millimetres in it), and
-#: the positions sampled are held in memory: at most MAX_POSITIONS node positions (80 MB), the
-#: candidate centres evaluated MAX_CHUNK distances at a time (16 MB an array; one candidate's
-#: at a time when that is more).
+#: the positions sampled are held in memory: at most MAX_POSITIONS node positions (80 MB); the
+#: candidate centres are evaluated in chunks (static_search.MAX_CHUNK).
 MIN_SAMPLE_EVERY_S = 1e-3
 MAX_POSITIONS = 5_000_000
-MAX_CHUNK = 2_000_000
 
 
 class StaticBest(FixedCruise):
@@ -85,9 +84,8 @@ class StaticBest(FixedCruise):
         """J at candidate centres ``q`` (m, 2) over node positions ``node_xy`` (T, n+1, 2), the
         relay at the scenario's (start) altitude: an oracle of a static orbit does not plan its
         altitude."""
-        h, d = ctx.channel.predict(q, node_xy, ctx.channel.relay_altitude_m)  # (m, T, n+1)
-        rates = ctx.rate_table.rate(h) * (d <= ctx.channel.range_m)
-        return metric(rates, self.objective).mean(axis=1)
+        altitude = ctx.channel.relay_altitude_m
+        return time_average(ctx.channel, ctx.rate_table, self.objective, q, node_xy, altitude)
 
     def best_center(self, ctx: StrategyContext) -> tuple[tuple[float, float], float]:
         """(centre, predicted J there)."""
@@ -104,34 +102,7 @@ class StaticBest(FixedCruise):
             )
         times = np.linspace(0.0, duration, count)
         node_xy = ctx.oracle.positions(times)  # (T, n+1, 2)
-        pts = np.concatenate([node_xy.reshape(-1, 2), np.asarray(ctx.relay_start_xy_m)[None, :]])
-        lo, hi = pts.min(axis=0), pts.max(axis=0)
-        xs = np.linspace(lo[0], hi[0], self.grid)
-        ys = np.linspace(lo[1], hi[1], self.grid)
-        cand = np.stack(np.meshgrid(xs, ys, indexing="ij"), axis=-1).reshape(-1, 2)
-        per_chunk = max(1, MAX_CHUNK // (count * nodes))  # candidates a chunk (64 chunks at least)
-        chunks = np.array_split(cand, max(64, -(-len(cand) // per_chunk)))
-        values = np.concatenate([self.average(ctx, c, node_xy) for c in chunks])
-        # Tie-breaker: J is piecewise constant; prefer the centre of a plateau (nearer the mean of
-        # the nodes' positions), without changing which plateau is best.
-        spread = float(np.hypot(*(hi - lo))) or 1.0
-        mid = node_xy.reshape(-1, 2).mean(axis=0)
-
-        def loss(q: np.ndarray) -> float:
-            value = self.average(ctx, q[None, :], node_xy)[0]
-            return -value + 1e-6 * float(np.hypot(*(q - mid))) / spread
-
-        best_q, best_loss = cand[int(np.argmax(values))], math.inf
-        for start in cand[np.argsort(-values)[:3]]:
-            res = minimize(
-                loss, start, method="Nelder-Mead", options={"xatol": 10.0, "fatol": 1e-9, "maxiter": 400}
-            )
-            if res.fun < best_loss:
-                best_q, best_loss = res.x, float(res.fun)
-        value = float(self.average(ctx, best_q[None, :], node_xy)[0])
-        if value < float(values.max()):  # never worse than the best grid point
-            best_q, value = cand[int(np.argmax(values))], float(values.max())
-        return (float(best_q[0]), float(best_q[1])), value
+        return search_center(lambda q, xy: self.average(ctx, q, xy), node_xy, ctx.relay_start_xy_m, self.grid)
 
     def summary(self) -> dict[str, float]:
         return {

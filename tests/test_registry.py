@@ -153,7 +153,8 @@ def test_pip_installed_plugin_is_listed_and_runs(tmp_path, tiny_file):
     assert (tmp_path / "out" / "trace" / "scenario=tiny" / "strategy=weakest-link").is_dir()
 
 
-BUILTINS = {"fixed", "capf", "capf-game", "capf-solar", "policy", "pso", "tabu", "rusa", "ia", "static-best"}
+BUILTINS = {"fixed", "capf", "capf-game", "capf-solar", "policy", "pso", "tabu", "rusa", "ia", "static-best",
+            "learn-static", "learn-track"}
 
 LOAD_ALL = """
 import json, sys

@@ -115,6 +115,7 @@ def make_context(scenario: Scenario, world: World | None = None, *, oracle: bool
         oracle=known,
         energy=energy_model(scenario),
         wind_forecast=wind_forecast(scenario),
+        range_m=channel.range_m,
     )
 
 
