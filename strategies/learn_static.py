@@ -14,16 +14,16 @@ stages one sample in ``params``: the time, the relay's position, altitude and gr
 CSI and measurement time. Before the first move the orbit is about the relay's start.
 
 **Thinking** is :meth:`LearnStatic.replan`, called (relaysim.strategy.KernelStrategy) at the
-first decision and then every ``replan_every_s``. It drains the staged samples and
+first decision and then every ``replan_every_s``. It drains the staged samples (staging the
+period's own first when one is due, so the first decision plans from its own reports) and
 
 * fits the channel law ``10 log10 h = g - alpha 10 log10 d`` (gain ``g`` dB, exponent
   ``alpha``; ``d`` the 3-D distance from where the relay was when the CSI was measured, its
   position moved back along its ground velocity by the report's age, to the reported node
   position at the node's altitude) by least squares over every report staged so far: running
   means and co-moments (Chan et al.'s pairwise update), so the fit costs the same whatever the
-  run's length, and fading, a zero-mean term in the mean of ``10 log10 h``'s neighbourhood,
-  averages out (a Rician |g|^2 biases ``g`` low by the mean of its log: under 0.1 dB at
-  K >= 12 dB);
+  run's length, and fading averages out (a unit-power Rician |g|^2 biases ``g`` low by the
+  mean of its log: 0.26 dB at K = 12 dB, 0.14 dB at 15 dB);
 * keeps a bounded history of node positions: ``learn-static`` a uniform reservoir of
   ``history`` samples over the whole run (Vitter's algorithm R, drawn from ``ctx.rng``),
   ``learn-track`` the samples of the last ``window_s``;
