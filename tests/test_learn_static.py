@@ -275,6 +275,29 @@ def test_the_tracker_follows_a_drifting_mission_and_the_static_learner_lags(tmp_
     assert psi["learn-track"] > 1.1 * psi["learn-static"]
 
 
+def test_the_tracker_beats_the_static_learner_on_the_migrating_mission(tmp_path):
+    # paper-s2-migrating's first 20,000 s: the rectangles drift north at 3.333333 m/s.
+    s = load_scenario("scenarios/paper-s2-migrating.yaml",
+                      ["duration.control_periods=2000000", "record.every_periods=1000"])  # fmt: skip
+    psi = {}
+    for cls in (LearnStatic, LearnTrack):
+        strategy = cls()
+        r = run(strategy, s, tmp_path, name=cls.name)
+        psi[cls.name] = float(r.summary.mean_throughput_bps.iloc[0])
+    assert psi["learn-track"] > psi["learn-static"]
+    # Its last velocities are the least-squares slopes of the UAVs' true positions (the oracle's:
+    # no latency, so the reports carry them) at the window's times, computed here by numpy.
+    times, _ = strategy.kept.ordered()
+    truth = make_context(s, oracle=True).oracle.positions(times)  # (T, n+1, 2)
+    slopes = np.polyfit(times, truth.reshape(len(times), -1), 1)[0].reshape(-1, 2)
+    np.testing.assert_allclose(strategy.velocities(times, strategy.kept.ordered()[1]), slopes, atol=1e-6)
+    # Each slope is the drift plus an error that oscillates with the laps: over the run (the
+    # window full from 7200 s) the estimates average to the drift.
+    full = r.trace[r.trace.time_s >= 7500.0]
+    assert full.info_drift_east_mps.mean() == pytest.approx(0.0, abs=0.2)
+    assert full.info_drift_north_mps.mean() == pytest.approx(3.333333, abs=0.2)
+
+
 @pytest.mark.parametrize("cls", [LearnStatic, LearnTrack])
 def test_the_contract(cls):
     check_strategy(cls)
