@@ -16,6 +16,15 @@ speed. Between plans the relay flies towards the chosen target (a compiled kerne
 runs the flight in the compiled loop and calls Python only for the plans); the engine applies
 the same turn-rate limit as for CAPF. Each decision records the number of objective evaluations and its
 wall time.
+
+The objective of a batch is one compiled function, :func:`objective_values`: the channel's own
+batch prediction (``relaysim.channel.mean_csi_grid``, the engine's law), the rate table's
+``relaysim.rates.mode_of``, the metric and the tie-breaker, summed in numpy's order
+(:func:`pairwise_sum`), so it gives the numbers the numpy formula gave, with one exception: the
+tie-breaker's ``log2`` is the C library's, which on a machine where numpy uses SIMD (SVML) for
+``np.log2`` can differ from numpy's in the last bit (docs/planners.md). The searches'
+loops are compiled too (each planner's module); what stays in Python draws the random numbers
+from the strategy's generator, in the order the numpy searches drew them.
 """
 
 from __future__ import annotations
@@ -26,7 +35,9 @@ from typing import ClassVar
 
 import numpy as np
 
-from relaysim.compiled import kernel
+from relaysim.channel import mean_csi_grid
+from relaysim.compiled import kernel, step
+from relaysim.rates import mode_of
 from relaysim.strategy import KernelStrategy, Observation, StrategyContext
 
 INFO_KEYS = ("target_x_m", "target_y_m", "evals", "decision_s", "objective")
@@ -34,6 +45,8 @@ INFO_KEYS = ("target_x_m", "target_y_m", "evals", "decision_s", "objective")
 #: What a planner may maximise (docs/model.md): psi (eq. 10, weighted), or the end-to-end flow
 #: or max-min fair total.
 OBJECTIVES = ("psi", "flow", "fair")
+#: The compiled objective's code for each of OBJECTIVES (its position).
+PSI, FLOW, FAIR = range(3)
 
 #: Bounds on what one decision may cost, so that a file cannot ask a planner for more memory or
 #: time than a machine has (docs/planners.md, "Bounds"): candidate positions evaluated in one
@@ -94,10 +107,176 @@ def prediction_altitude(ctx: StrategyContext, obs: Observation) -> float:
     return ctx.channel.relay_altitude_m
 
 
+@kernel
+def _block_sum(a, lo, n):
+    """numpy's sum of ``a[lo:lo + n]`` for ``n <= 128`` (its pairwise summation's leaf: a plain
+    loop below 8 values, else eight running sums added pairwise, then the rest in turn)."""
+    if n < 8:
+        res = 0.0
+        for i in range(lo, lo + n):
+            res += a[i]
+        return res
+    r0, r1, r2, r3 = a[lo], a[lo + 1], a[lo + 2], a[lo + 3]
+    r4, r5, r6, r7 = a[lo + 4], a[lo + 5], a[lo + 6], a[lo + 7]
+    i = 8
+    while i < n - n % 8:
+        j = lo + i
+        r0 += a[j]
+        r1 += a[j + 1]
+        r2 += a[j + 2]
+        r3 += a[j + 3]
+        r4 += a[j + 4]
+        r5 += a[j + 5]
+        r6 += a[j + 6]
+        r7 += a[j + 7]
+        i += 8
+    res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+    while i < n:
+        res += a[lo + i]
+        i += 1
+    return res
+
+
+@kernel
+def _split(n):
+    """Where numpy's pairwise summation splits ``n > 128`` values: half, down to a multiple of 8."""
+    n2 = n // 2
+    return n2 - n2 % 8
+
+
+@kernel
+def pairwise_sum(a, lo, n):
+    """``a[lo:lo + n].sum()`` exactly as numpy sums a contiguous float64 row (``np.add.reduce``:
+    0.0 plus the pairwise sum, blocks of at most 128 values), so a compiled objective adds its
+    terms in numpy's order. The recursion of numpy's C code is walked with an explicit stack
+    (a kernel is inlined, so it cannot call itself)."""
+    if n <= 128:
+        return 0.0 + _block_sum(a, lo, n)
+    # Each level at least halves n (n > 128), so 64 levels hold any array.
+    los = np.empty(64, dtype=np.int64)
+    ns = np.empty(64, dtype=np.int64)
+    left = np.empty(64)
+    right_due = np.zeros(64, dtype=np.bool_)  # the node's left half is summed, in left[]
+    top = 0
+    los[0], ns[0] = lo, n
+    while True:
+        if ns[top] > 128:  # descend into the left half
+            right_due[top] = False
+            n2 = _split(ns[top])
+            los[top + 1], ns[top + 1] = los[top], n2
+            top += 1
+            continue
+        v = _block_sum(a, los[top], ns[top])
+        while True:  # hand v up to the parents until one still has its right half to do
+            if top == 0:
+                return 0.0 + v
+            top -= 1
+            if right_due[top]:
+                v = left[top] + v
+                continue
+            left[top], right_due[top] = v, True
+            n2 = _split(ns[top])
+            los[top + 1], ns[top + 1] = los[top] + n2, ns[top] - n2
+            top += 1
+            break
+
+
+@kernel
+def _minimum(a, b):
+    """``np.minimum(a, b)`` of two floats (a NaN wins)."""
+    return a if (a < b or a != a) else b
+
+
+@kernel
+def _rate(h, d, k, i, range_m, table, rates_bps):
+    """Link i's rate at candidate k: its mode's, times 0 beyond the range limit."""
+    return rates_bps[mode_of(h[k, 0, i], table)] * (1.0 if d[k, 0, i] <= range_m else 0.0)
+
+
+@kernel
+def _rates_and_logs(h, d, k, range_m, table, rates_bps, rates, logs):
+    """Candidate k's link rates into ``rates`` and ``log2(1 + h)`` into ``logs``."""
+    for i in range(h.shape[2]):
+        rates[i] = _rate(h, d, k, i, range_m, table, rates_bps)
+        logs[i] = math.log2(1.0 + h[k, 0, i])
+
+
+@kernel
+def psi_value(h, d, k, range_m, table, rates_bps, weights, eps, rates, logs):
+    """psi at candidate ``k`` from its links' mean CSI ``h[k, 0]`` and 3-D distances ``d[k, 0]``
+    (arrays (m, 1, n+1), as ``mean_csi_grid`` fills them): ``sum_i w_i C_i + eps sum_i log2(1 +
+    h_i)``, with ``C_i = rates_bps[mode_of(h_i)]``, 0 beyond ``range_m``; ``rates`` and ``logs``
+    (n+1,) are scratch. The operations and the order of the sums are numpy's (below 8 values
+    numpy adds in turn from 0.0, which needs no arrays). Indices, not row views: a view costs
+    reference counting."""
+    links = h.shape[2]
+    if links < 8:
+        tie = 0.0
+        for i in range(links):
+            tie += math.log2(1.0 + h[k, 0, i])
+        total = 0.0
+        for i in range(links):
+            total += _rate(h, d, k, i, range_m, table, rates_bps) * weights[i]
+        return (0.0 + total) + eps * (0.0 + tie)
+    _rates_and_logs(h, d, k, range_m, table, rates_bps, rates, logs)
+    for i in range(links):
+        rates[i] = rates[i] * weights[i]
+    return pairwise_sum(rates, 0, links) + eps * pairwise_sum(logs, 0, links)
+
+
+@kernel
+def flow_value(h, d, k, range_m, table, rates_bps, eps, rates, logs):
+    """The end-to-end flow at candidate ``k`` (unweighted; link 0 the ground station),
+    ``min(C_0, sum_{i>0} C_i)``, plus the tie-breaker (see :func:`psi_value`)."""
+    links = h.shape[2]
+    _rates_and_logs(h, d, k, range_m, table, rates_bps, rates, logs)
+    return _minimum(rates[0], pairwise_sum(rates, 1, links - 1)) + eps * pairwise_sum(logs, 0, links)
+
+
+@kernel
+def fair_value(h, d, k, range_m, table, rates_bps, eps, rates, logs):
+    """The max-min fair total at candidate ``k``, ``n min(C_0 / n, min_{i>0} C_i)``, plus the
+    tie-breaker (see :func:`psi_value`)."""
+    links = h.shape[2]
+    _rates_and_logs(h, d, k, range_m, table, rates_bps, rates, logs)
+    n = links - 1
+    least = rates[1]
+    for i in range(2, links):
+        least = _minimum(least, rates[i])
+    return n * _minimum(rates[0] / n, least) + eps * pairwise_sum(logs, 0, links)
+
+
+@step
+def objective_values(q, args, scratch, out):
+    """The objective at every relay position ``q`` (m, 2) into ``out`` (m,), the mean CSI and
+    distances predicted by the channel's own batch (``mean_csi_grid``). ``args``: the
+    objective's :attr:`Objective.args` (the nodes (1, n+1, 2), ``dz2``, the channel's packed
+    parameters, the range, the rate table (compiled form, rates), the weights, eps, the kind:
+    PSI, FLOW or FAIR); ``scratch``: (h, d, rates, logs), :meth:`Objective.scratch` for at
+    least m positions. (The kind is tested once a batch: tested at every point, it made the
+    loop several times slower. Compiled on its own, not inlined into the searches, which made
+    them slower too.)"""
+    nodes, dz2, chan, range_m, table, rates_bps, weights, eps, kind = args
+    h, d, rates, logs = scratch
+    mean_csi_grid(q, nodes, dz2, chan, h, d)
+    if kind == PSI:
+        for k in range(q.shape[0]):
+            out[k] = psi_value(h, d, k, range_m, table, rates_bps, weights, eps, rates, logs)
+    elif kind == FLOW:
+        for k in range(q.shape[0]):
+            out[k] = flow_value(h, d, k, range_m, table, rates_bps, eps, rates, logs)
+    else:
+        for k in range(q.shape[0]):
+            out[k] = fair_value(h, d, k, range_m, table, rates_bps, eps, rates, logs)
+
+
 class Objective:
     """The objective at a batch of candidate positions, counting evaluations: weighted psi (the
     default), or the unweighted end-to-end ``flow`` or ``fair``, plus the tie-breaker. The
-    channel is predicted for a relay at ``altitude_m`` (default: the scenario's altitude)."""
+    channel is predicted for a relay at ``altitude_m`` (default: the scenario's altitude).
+
+    Calling it runs the compiled :func:`objective_values`; :attr:`args` are the arrays and
+    numbers the compiled searches pass on to it (``objective_values(q, args, scratch, out)``)."""
 
     def __init__(
         self,
@@ -107,15 +286,44 @@ class Objective:
         eps: float,
         objective: str = "psi",
         altitude_m: float | None = None,
+        constants: tuple | None = None,
     ) -> None:
         self.channel = ctx.channel
         self.table = ctx.rate_table
         self.node_xy = np.array(node_xy, dtype=np.float64)
-        self.weights = np.asarray(weights, dtype=np.float64)
+        links = self.links = self.node_xy.shape[0]
+        w = np.asarray(weights, dtype=np.float64)
+        self.weights = np.ascontiguousarray(w if w.shape == (links,) else np.broadcast_to(w, (links,)))
         self.eps = eps
         self.objective = objective
         self.altitude_m = ctx.channel.relay_altitude_m if altitude_m is None else float(altitude_m)
         self.evals = 0
+        chan, range_m, table, rates_bps = constants or Objective.constants(ctx)
+        self.args = (
+            self.node_xy.reshape(1, links, 2),
+            self.channel.dz2_for(self.altitude_m),
+            chan,
+            range_m,
+            table,
+            rates_bps,
+            self.weights,
+            float(eps),
+            OBJECTIVES.index(objective),
+        )
+
+    @staticmethod
+    def constants(ctx: StrategyContext) -> tuple[np.ndarray, float, np.ndarray, np.ndarray]:
+        """What the compiled objective needs of the run, the same at every decision: the
+        channel's packed parameters, the range limit, the rate table (compiled form) and its
+        rates. A planner computes them once (``constants=``)."""
+        table = ctx.rate_table
+        rates = np.ascontiguousarray(table.rates_bps, dtype=np.float64)
+        return ctx.channel.params, float(ctx.channel.range_m), table.table, rates
+
+    def scratch(self, m: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The compiled objective's scratch arrays (h, d, rates, logs) for batches of up to ``m``."""
+        links = self.links
+        return np.empty((m, 1, links)), np.empty((m, 1, links)), np.empty(links), np.empty(links)
 
     def predict(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(mean CSI, 3-D distance) of every link, shape (m, n+1), for relay positions ``q``
@@ -123,22 +331,48 @@ class Objective:
         return self.channel.predict(np.atleast_2d(q), self.node_xy, self.altitude_m)
 
     def __call__(self, q: np.ndarray) -> np.ndarray:
-        q = np.atleast_2d(q)
-        h, d = self.predict(q)  # (m, n+1)
-        rates = self.table.rate(h) * (d <= self.channel.range_m)
+        q = np.ascontiguousarray(np.atleast_2d(q), dtype=np.float64)
+        out = np.empty(q.shape[0])
+        objective_values(q, self.args, self.scratch(q.shape[0]), out)
         self.evals += len(q)
-        value = (
-            (rates * self.weights).sum(axis=1) if self.objective == "psi" else metric(rates, self.objective)
-        )
-        return value + self.eps * np.log2(1.0 + h).sum(axis=1)
+        return out
 
 
 def clip_to_disk(q: np.ndarray, center: np.ndarray, radius: float) -> np.ndarray:
-    """Project points onto the disk of ``radius`` about ``center``."""
+    """Project points onto the disk of ``radius`` about ``center`` (numpy; :func:`clip_point`
+    is the compiled form)."""
     rel = q - center
     r = np.hypot(rel[..., 0], rel[..., 1])
     scale = np.where(r > radius, radius / np.maximum(r, 1e-300), 1.0)
     return center + rel * scale[..., None]
+
+
+@kernel
+def clip_point(x, y, cx, cy, radius):
+    """:func:`clip_to_disk` of one point ``(x, y)``, operation for operation (numpy's hypot is
+    the C library's, as numba's is)."""
+    rx, ry = x - cx, y - cy
+    # Clearly inside (hypot is within an ulp of the true length, the squares' sum within a few):
+    # no need for the hypot, whose only use there is the comparison.
+    if rx * rx + ry * ry < radius * radius * (1.0 - 1e-9):
+        return cx + rx * 1.0, cy + ry * 1.0
+    r = math.hypot(rx, ry)
+    scale = radius / (r if (r > 1e-300 or r != r) else 1e-300) if r > radius else 1.0
+    return cx + rx * scale, cy + ry * scale
+
+
+@kernel
+def argmax(a, n):
+    """``np.argmax(a[:n])``: the first largest (the first NaN, if any)."""
+    best, at = a[0], 0
+    if best != best:
+        return 0
+    for i in range(1, n):
+        if not a[i] <= best:
+            best, at = a[i], i
+            if best != best:
+                break
+    return at
 
 
 @kernel
@@ -190,6 +424,7 @@ class ModelBasedPlanner(KernelStrategy):
         self.rng = ctx.rng
         self.radius_m = ctx.relay_speed_mps * self.horizon_s
         self._target: np.ndarray | None = None
+        self._constants = Objective.constants(ctx)
         super().reset(ctx)
 
     def setup(self, ctx: StrategyContext) -> np.ndarray:
@@ -199,7 +434,9 @@ class ModelBasedPlanner(KernelStrategy):
         """The objective a decision on ``obs`` searches: the latest reported node positions, the
         relay at :func:`prediction_altitude`."""
         altitude = prediction_altitude(self.ctx, obs)
-        return Objective(self.ctx, obs.node_xy, self.ctx.weights, self.eps, self.objective, altitude)
+        return Objective(
+            self.ctx, obs.node_xy, self.ctx.weights, self.eps, self.objective, altitude, self._constants
+        )
 
     def plan(self, obs: Observation) -> tuple[np.ndarray, int, float]:
         """(target, objective evaluations, objective at target) for this observation."""

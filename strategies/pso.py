@@ -4,6 +4,11 @@ Constriction-coefficient PSO (Clerc & Kennedy 2002): inertia w = 0.7298, c1 = c2
 velocities clamped to ``vmax_fraction`` of the search diameter, particles kept inside the
 reachable disk. The swarm starts uniformly in the disk, with one particle on the last target,
 and is drawn from the strategy's own generator, so a seed reproduces the search.
+
+The swarm's start and every random number are drawn in Python, in the order the numpy search
+drew them (the iterations' ``r1, r2`` in chunks: one draw of ``k x 2m`` numbers is ``k`` pairs of
+draws of ``m``); the iterations (velocity, position, objective, bests) run in the compiled
+:func:`swarm_iterations`.
 """
 
 from __future__ import annotations
@@ -12,15 +17,58 @@ from typing import ClassVar
 
 import numpy as np
 
+from relaysim.compiled import kernel
+
 from .planning import (
     MAX_BATCH,
     MAX_EVALUATIONS,
     ModelBasedPlanner,
     Objective,
+    argmax,
+    clip_point,
     clip_to_disk,
     evaluations,
+    objective_values,
     whole,
 )
+
+#: At most this many random numbers are drawn (and held) at once: the iterations' r1, r2 come in
+#: chunks of whole iterations.
+DRAW_CHUNK = 1 << 16
+
+
+@kernel
+def swarm_iterations(x, v, best_x, best_f, g, draws, center, radius, vmax, inertia, c1, c2, f, args, scratch):
+    """Run ``len(draws)`` PSO iterations in place (``draws[j]``: iteration j's ``r1``, ``r2``,
+    each (m,)) from the swarm ``x``, ``v`` (m, 2), the particles' bests and the best particle
+    ``g``; returns the new ``g``. Each iteration, as the numpy search computed it::
+
+        v = inertia v + c1 r1 (best_x - x) + c2 r2 (best_x[g] - x), clipped to [-vmax, vmax]
+        x = clip_to_disk(x + v);  f = objective(x);  bests where f > best_f;  g = argmax(best_f)
+
+    ``args`` and ``scratch`` are the objective's (``Objective.args``, ``Objective.scratch``)."""
+    m = x.shape[0]
+    cx, cy = center[0], center[1]
+    for j in range(draws.shape[0]):
+        gx, gy = best_x[g, 0], best_x[g, 1]
+        for p in range(m):
+            a1 = c1 * draws[j, 0, p]
+            a2 = c2 * draws[j, 1, p]
+            for c in range(2):
+                w = (
+                    inertia * v[p, c]
+                    + a1 * (best_x[p, c] - x[p, c])
+                    + a2 * ((gx if c == 0 else gy) - x[p, c])
+                )
+                v[p, c] = -vmax if w < -vmax else (vmax if w > vmax else w)
+            x[p, 0], x[p, 1] = clip_point(x[p, 0] + v[p, 0], x[p, 1] + v[p, 1], cx, cy, radius)
+        objective_values(x, args, scratch, f)
+        for p in range(m):
+            if f[p] > best_f[p]:
+                best_x[p, 0], best_x[p, 1] = x[p, 0], x[p, 1]
+                best_f[p] = f[p]
+        g = argmax(best_f, m)
+    return g
 
 
 class Pso(ModelBasedPlanner):
@@ -60,13 +108,16 @@ class Pso(ModelBasedPlanner):
         f = objective(x)
         best_x, best_f = x.copy(), f.copy()
         g = int(np.argmax(f))
-        for _ in range(self.iterations):
-            r1, r2 = rng.random((m, 1)), rng.random((m, 1))
-            v = self.inertia * v + self.c1 * r1 * (best_x - x) + self.c2 * r2 * (best_x[g] - x)
-            v = np.clip(v, -vmax, vmax)
-            x = clip_to_disk(x + v, center, radius)
-            f = objective(x)
-            better = f > best_f
-            best_x[better], best_f[better] = x[better], f[better]
-            g = int(np.argmax(best_f))
+        scratch = objective.scratch(m)
+        chunk = max(1, DRAW_CHUNK // (2 * m))
+        done = 0
+        while done < self.iterations:
+            k = min(chunk, self.iterations - done)
+            draws = rng.random((k, 2, m))  # per iteration: r1 then r2, as two draws of m
+            g = swarm_iterations(
+                x, v, best_x, best_f, g, draws, center, radius, vmax,
+                self.inertia, self.c1, self.c2, f, objective.args, scratch,
+            )  # fmt: skip
+            done += k
+        objective.evals += m * self.iterations
         return best_x[g]

@@ -3,6 +3,9 @@
 A G x G grid over the search box (the square around the reachable disk); keep the best point,
 shrink the box by ``shrink`` around it and repeat until the box is smaller than ``min_size_m`` or
 ``rounds`` are done. Points outside the reachable disk are projected onto it.
+
+The whole search runs compiled (:func:`uniform_search`), operation for operation as the numpy
+search did (the grid's ticks as ``np.linspace`` computes them).
 """
 
 from __future__ import annotations
@@ -12,15 +15,63 @@ from typing import ClassVar
 
 import numpy as np
 
+from relaysim.compiled import kernel
+
 from .planning import (
     MAX_BATCH,
     MAX_EVALUATIONS,
     ModelBasedPlanner,
     Objective,
-    clip_to_disk,
+    argmax,
+    clip_point,
     evaluations,
+    objective_values,
     whole,
 )
+
+
+@kernel
+def linspace_into(start, stop, out):
+    """``np.linspace(start, stop, len(out))`` (at least 2 points) into ``out``, as numpy computes
+    it: ``j * step + start`` with ``step = (stop - start) / (num - 1)`` (``j / (num - 1) * delta``
+    when that step is 0), the last point ``stop`` itself."""
+    num = out.shape[0]
+    div = num - 1
+    delta = stop - start
+    step = delta / div
+    for j in range(num):
+        out[j] = (j / div * delta if step == 0 else j * step) + start
+    out[num - 1] = stop
+
+
+@kernel
+def uniform_search(center, radius, grid, shrink, min_size, rounds, args, scratch):
+    """The recursive uniform search from ``center`` (module docstring): returns (best x, best
+    y, objective evaluations). ``args``, ``scratch``: the objective's, for batches of grid^2."""
+    cx, cy = center[0], center[1]
+    ticks = np.empty(grid)
+    q = np.empty((grid * grid, 2))
+    f = np.empty(grid * grid)
+    q[0, 0], q[0, 1] = cx, cy
+    objective_values(q[:1], args, scratch, f)
+    best_x, best_y, best_f = cx, cy, f[0]
+    evals = 1
+    half = radius
+    for _ in range(rounds):
+        linspace_into(-half, half, ticks)
+        for a in range(grid):  # the meshgrid's rows: y = best_y + ticks[a]; columns: x
+            for b in range(grid):
+                k = a * grid + b
+                q[k, 0], q[k, 1] = clip_point(best_x + ticks[b], best_y + ticks[a], cx, cy, radius)
+        objective_values(q, args, scratch, f)
+        evals += grid * grid
+        i = argmax(f, grid * grid)
+        if f[i] > best_f:
+            best_x, best_y, best_f = q[i, 0], q[i, 1], f[i]
+        half *= shrink
+        if 2 * half < min_size:
+            break
+    return best_x, best_y, evals
 
 
 class Rusa(ModelBasedPlanner):
@@ -42,18 +93,9 @@ class Rusa(ModelBasedPlanner):
         self.grid, self.shrink, self.min_size_m, self.rounds = grid, shrink, float(min_size_m), rounds
 
     def search(self, objective: Objective, center: np.ndarray, radius: float, obs) -> np.ndarray:
-        best = center.copy()
-        half = radius
-        best_f = float(objective(best)[0])
-        for _ in range(self.rounds):
-            ticks = np.linspace(-half, half, self.grid)
-            gx, gy = np.meshgrid(best[0] + ticks, best[1] + ticks)
-            q = clip_to_disk(np.stack([gx.ravel(), gy.ravel()], axis=1), center, radius)
-            f = objective(q)
-            i = int(np.argmax(f))
-            if f[i] > best_f:
-                best, best_f = q[i], float(f[i])
-            half *= self.shrink
-            if 2 * half < self.min_size_m:
-                break
-        return best
+        x, y, evals = uniform_search(
+            np.ascontiguousarray(center, dtype=np.float64), float(radius), self.grid, float(self.shrink),
+            self.min_size_m, self.rounds, objective.args, objective.scratch(self.grid * self.grid),
+        )  # fmt: skip
+        objective.evals += evals
+        return np.array([x, y])

@@ -6,20 +6,113 @@ to the best neighbour that is not tabu, or to a tabu one if it beats the best so
 moves. After ``patience`` moves without improvement the step halves, down to ``min_step_m``;
 the search stops after ``iterations`` moves or when the step cannot shrink further. With
 ``require_range``, candidates that leave any node beyond the range limit D are rejected.
+
+The whole search runs compiled (:func:`tabu_search`), operation for operation as the numpy
+search did (the moves ordered by a stable sort of the scores, best first).
 """
 
 from __future__ import annotations
 
-from collections import deque
+import math
 from typing import ClassVar
 
 import numpy as np
 
-from .planning import ModelBasedPlanner, Objective, clip_to_disk, real, whole
+from relaysim.compiled import kernel
+
+from .planning import ModelBasedPlanner, Objective, clip_point, objective_values, real, whole
 
 #: The longest first step: half the Earth's circumference.
 MAX_STEP_M = 2e7
 _DIRS = np.array([(np.cos(a), np.sin(a)) for a in np.arange(8) * np.pi / 4])
+
+
+@kernel
+def _precedes(a, b):
+    """Whether score ``a`` sorts before ``b``, best first, NaN last (numpy's order of ``-f``)."""
+    return -a < -b or (b != b and a == a)
+
+
+@kernel
+def _cell(x, y, step):
+    """The tabu cell of ``(x, y)``: its position snapped to the grid of ``step`` (whole numbers,
+    kept as floats)."""
+    return np.floor(x / step + 0.5), np.floor(y / step + 0.5)
+
+
+@kernel
+def _score(q, args, scratch, require_range, range_m, f):
+    """The objective at the candidates ``q`` into ``f``; with ``require_range``, -inf where a
+    node is beyond the range limit."""
+    objective_values(q, args, scratch, f)
+    d = scratch[1]
+    if require_range:
+        for k in range(q.shape[0]):
+            for i in range(d.shape[2]):
+                if not d[k, 0, i] <= range_m:
+                    f[k] = -math.inf
+                    break
+
+
+@kernel
+def tabu_search(
+    center, radius, step, min_step, tabu_size, iterations, patience, require_range, dirs, args, scratch
+):
+    """The tabu search from ``center`` (module docstring): returns (best x, best y, objective
+    evaluations). ``args``, ``scratch``: the objective's, for batches of 8."""
+    range_m = args[3]
+    cx, cy = center[0], center[1]
+    q = np.empty((1, 2))
+    cand = np.empty((8, 2))
+    f = np.empty(8)
+    order = np.empty(8, dtype=np.int64)
+    cells = np.empty((tabu_size, 2))  # a ring: the latest tabu_size cells
+    q[0, 0], q[0, 1] = cx, cy
+    _score(q, args, scratch, require_range, range_m, f)
+    x, y = cx, cy
+    best_x, best_y, best_f = x, y, f[0]
+    evals = 1
+    cells[0, 0], cells[0, 1] = _cell(x, y, step)
+    added = 1
+    stale = 0
+    for _ in range(iterations):
+        for j in range(8):
+            cand[j, 0], cand[j, 1] = clip_point(x + step * dirs[j, 0], y + step * dirs[j, 1], cx, cy, radius)
+        _score(cand, args, scratch, require_range, range_m, f)
+        evals += 8
+        for j in range(8):  # stable insertion sort, best first
+            k = j
+            while k > 0 and _precedes(f[j], f[order[k - 1]]):
+                order[k] = order[k - 1]
+                k -= 1
+            order[k] = j
+        moved = False
+        i = 0
+        for j in range(8):
+            i = order[j]
+            kx, ky = _cell(cand[i, 0], cand[i, 1], step)
+            tabu = False
+            for t in range(min(added, tabu_size)):
+                if cells[t, 0] == kx and cells[t, 1] == ky:
+                    tabu = True
+                    break
+            if not tabu or f[i] > best_f:  # aspiration
+                x, y = cand[i, 0], cand[i, 1]
+                cells[added % tabu_size, 0], cells[added % tabu_size, 1] = kx, ky
+                added += 1
+                moved = True
+                break
+        if moved and f[i] > best_f:
+            best_x, best_y, best_f, stale = x, y, f[i], 0
+        else:
+            stale += 1
+        if stale >= patience:
+            if step / 2 < min_step:
+                break
+            step /= 2
+            stale = 0
+            x, y = best_x, best_y
+    return best_x, best_y, evals
 
 
 class Tabu(ModelBasedPlanner):
@@ -49,44 +142,11 @@ class Tabu(ModelBasedPlanner):
         self.tabu_size, self.iterations, self.patience = tabu_size, iterations, patience
         self.require_range = bool(require_range)
 
-    def _score(self, objective: Objective, q: np.ndarray) -> np.ndarray:
-        f = objective(q)
-        if self.require_range:
-            d = objective.predict(q)[1]
-            f = np.where((d <= objective.channel.range_m).all(axis=1), f, -np.inf)
-        return f
-
     def search(self, objective: Objective, center: np.ndarray, radius: float, obs) -> np.ndarray:
-        step = self.step_m
-        x = center.copy()
-        best, best_f = x.copy(), float(self._score(objective, x[None])[0])
-        tabu: deque = deque(maxlen=self.tabu_size)
-        tabu.append(self._cell(x, step))
-        stale = 0
-        for _ in range(self.iterations):
-            cand = clip_to_disk(x + step * _DIRS, center, radius)
-            f = self._score(objective, cand)
-            order = np.argsort(-f, kind="stable")
-            moved = False
-            for i in order:
-                cell = self._cell(cand[i], step)
-                if cell not in tabu or f[i] > best_f:  # aspiration
-                    x = cand[i]
-                    tabu.append(cell)
-                    moved = True
-                    break
-            if moved and f[i] > best_f:
-                best, best_f, stale = x.copy(), float(f[i]), 0
-            else:
-                stale += 1
-            if stale >= self.patience:
-                if step / 2 < self.min_step_m:
-                    break
-                step /= 2
-                stale = 0
-                x = best.copy()
-        return best
-
-    @staticmethod
-    def _cell(q: np.ndarray, step: float) -> tuple[int, int]:
-        return int(np.floor(q[0] / step + 0.5)), int(np.floor(q[1] / step + 0.5))
+        x, y, evals = tabu_search(
+            np.ascontiguousarray(center, dtype=np.float64), float(radius), self.step_m, self.min_step_m,
+            self.tabu_size, self.iterations, self.patience, self.require_range, _DIRS,
+            objective.args, objective.scratch(8),
+        )  # fmt: skip
+        objective.evals += evals
+        return np.array([x, y])
