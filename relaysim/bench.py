@@ -73,10 +73,12 @@ def time_runs(
 
 def time_floor(
     scenario: str, strategy: str, periods: int, repeat: int, overrides: tuple[str, ...] = ()
-) -> Timing:
+) -> Timing | None:
     """Median nanoseconds per period of the floor: the compiled stretch of fused mode
     (``relaysim.engine.period.run_stretch``, the same steps) over one block drawn beforehand,
-    with perfect CSI and no recording, and nothing around it: no SimPy, no blocks, no Parquet."""
+    with perfect CSI and no recording, and nothing around it: no SimPy, no blocks, no Parquet.
+    None for a strategy with a replan step (relaysim.strategy.KernelStrategy.replan): its fused
+    runs stop for Python on schedule, so it has no such stretch to time."""
     s = load_scenario(
         find_scenario(scenario),
         [
@@ -91,6 +93,8 @@ def time_floor(
         strat = registry.create(strategy, s.params_for(strategy))
         strat.reset(make_context(s, oracle=wants_oracle(strat)))
         world, _ = build_world(s, strat, strategy, "fused")
+        if world.replan is not None:
+            return None  # it stops for Python every few periods: there is no stretch without it
         world.fill_block(0, periods)
         run = bind(run_stretch, world.state, 0, 0, False, False)
         started = time.perf_counter()

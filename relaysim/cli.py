@@ -749,12 +749,19 @@ def bench(
         title=f"relaysim bench: {scenario}, record every {every}, median of {repeat} "
         f"({periods:,} periods event, {10 * periods:,} fused and floor)"
     )
-    t.caption = "ns per control period (median); ratios from this one run"
+    t.caption = (
+        "ns per control period (median); ratios from this one run; no floor ('-') for a strategy "
+        "that replans in Python"
+    )
     for col in ("strategy", "event ns", "fused ns", "floor ns", "fused/floor", "event/floor", "event/fused"):
         t.add_column(col, justify="right")
     for name, event, fused, floor in rows:
         if fused is None:
             t.add_row(name, f"{event.median_ns:,.0f}", "-", "-", "-", "-", "-")
+            continue
+        if floor is None:  # a strategy that replans in Python has no compiled stretch alone
+            t.add_row(name, f"{event.median_ns:,.0f}", f"{fused.median_ns:,.0f}", "-", "-", "-",
+                      f"{event.median_ns / fused.median_ns:.1f}x")  # fmt: skip
             continue
         t.add_row(
             name,

@@ -65,3 +65,10 @@ def test_bench_times_fused_capf_in_wind():
 def test_no_wind():
     out = bench("--scenario", "default", "--strategies", "fixed", "--no-reference")
     assert "wind: capf fused" not in " ".join(out.split())
+
+
+def test_a_strategy_that_replans_has_no_floor_and_the_table_says_so():
+    from relaysim.bench import time_floor
+
+    assert time_floor("paper-s2", "learn-static", 1000, 1) is None
+    assert time_floor("paper-s2", "fixed", 1000, 1).median_ns > 0
