@@ -277,6 +277,13 @@ class CapfSolar(Capf):
         forecast wind is weakest, moving only for a gain of at least ``wind_min_gain_mps``
         (module docstring; no effect in still air)."""
         super().__init__(delta_min_deg, angle_rule)
+        numbers = {"stall_margin": stall_margin, "soc_full": soc_full, "hold_margin_mps": hold_margin_mps,
+                   "wind_min_gain_mps": wind_min_gain_mps}  # fmt: skip
+        for key, value in numbers.items():
+            if not (value is None and key == "soc_full") and (
+                isinstance(value, bool) or not isinstance(value, int | float)
+            ):
+                raise ValueError(f"{key} must be a number, got {value!r:.60}")
         if not (1.0 <= stall_margin <= 3.0):
             raise ValueError(f"stall_margin must be in [1, 3], got {stall_margin}")
         if soc_full is not None and not (0.0 < soc_full <= 1.0):

@@ -264,3 +264,12 @@ def test_check_strategy_passes_with_the_option_on():
     # decide() against the kernel bit for bit on varied observations, and both modes on a short
     # run, in a scenario with a forecast.
     check_strategy(CapfSolar, {"wind_altitude": True}, scenario=noon(FALLING), observations=50)
+
+
+@pytest.mark.parametrize("key", ["stall_margin", "hold_margin_mps", "wind_min_gain_mps", "soc_full"])
+@pytest.mark.parametrize("value", ["abc", True, [1.0]])
+def test_a_parameter_that_is_not_a_number_is_named_in_one_line(key, value):
+    from relaysim_strategies.capf_solar import CapfSolar
+
+    with pytest.raises(ValueError, match=f"{key} must be a number"):
+        CapfSolar(**{key: value})
