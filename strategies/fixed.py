@@ -145,6 +145,11 @@ class FixedCruise(KernelStrategy):
         clockwise: bool = False,
         convergence_gain: float = 4.0,
     ) -> None:
+        for key, value in (("radius_m", radius_m), ("convergence_gain", convergence_gain)):
+            if isinstance(value, bool) or not isinstance(value, int | float):
+                raise ValueError(f"{key} must be a positive number, got {value!r:.60}")
+        if not isinstance(clockwise, bool):
+            raise ValueError(f"clockwise must be true or false, got {clockwise!r:.60}")
         if not (radius_m > 0 and math.isfinite(radius_m)):
             raise ValueError(f"radius_m must be a positive number, got {radius_m}")
         self.radius_m = float(radius_m)
