@@ -305,8 +305,9 @@ class Window:
 
 
 class LearnStatic(FixedCruise):
-    """Orbit the best static centre for the node positions seen, on a channel law fitted to the
-    reports (no oracle, no channel model)."""
+    """Orbit the best static centre learned online (no oracle, no channel model).
+
+    The centre is the best for the node positions seen, on a channel law fitted to the reports."""
 
     name: ClassVar[str] = "learn-static"
     kernel = learn_fused
@@ -470,8 +471,10 @@ class LearnStatic(FixedCruise):
 
 
 class LearnTrack(LearnStatic):
-    """learn-static whose history is a recent window, moved on by each node's velocity to
-    ``horizon_s`` after the replan: the centre follows a mission area that moves."""
+    """learn-static for a mission area that moves: the centre follows where the nodes go.
+
+    Its history is a recent window, moved on by each node's velocity to ``horizon_s`` after the
+    replan."""
 
     name: ClassVar[str] = "learn-track"
     info_keys = Info.names() + LearnInfo.names() + TrackInfo.names()
