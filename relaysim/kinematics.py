@@ -29,9 +29,8 @@ def steer(hx: float, hy: float, dx: float, dy: float, max_turn_rad: float) -> tu
 
 
 @kernel
-def unit(dx: float, dy: float) -> tuple[float, float]:
-    """The unit vector of ``(dx, dy)`` (finite, non-zero): divided by ``sqrt(dx^2 + dy^2)``, not
-    ``hypot`` (several times slower here, and a turn's arithmetic has always been this)."""
+def turn(hx: float, hy: float, dx: float, dy: float, max_turn_rad: float) -> tuple[float, float, float]:
+    """:func:`steer`, and the signed angle turned (radians, positive counter-clockwise)."""
     norm = math.sqrt(dx * dx + dy * dy)
     if not (1e-150 < norm < 1e150):
         # NOTE: squaring overflows (1e308) or underflows (5e-324) here: scale first. Only on
@@ -39,13 +38,7 @@ def unit(dx: float, dy: float) -> tuple[float, float]:
         m = max(abs(dx), abs(dy))
         dx, dy = dx / m, dy / m
         norm = math.sqrt(dx * dx + dy * dy)
-    return dx / norm, dy / norm
-
-
-@kernel
-def turn(hx: float, hy: float, dx: float, dy: float, max_turn_rad: float) -> tuple[float, float, float]:
-    """:func:`steer`, and the signed angle turned (radians, positive counter-clockwise)."""
-    ux, uy = unit(dx, dy)
+    ux, uy = dx / norm, dy / norm
     delta = math.atan2(hx * uy - hy * ux, hx * ux + hy * uy)
     if abs(delta) <= max_turn_rad:
         return ux, uy, delta

@@ -253,10 +253,6 @@ class FusedDecide(NamedTuple):
     replan_every: int = 0
 
 
-#: ``KernelStrategy.replan_every_periods`` for a strategy that never replans.
-NO_REPLAN = None
-
-
 class KernelStrategy:
     """Base class for a strategy whose decision is one compiled kernel.
 
@@ -280,7 +276,7 @@ class KernelStrategy:
     #: Replan in Python (:meth:`replan`) at the first decision and then every this many control
     #: periods; None (the default): never. Set it on the instance (in ``__init__`` or ``setup``)
     #: when it depends on the parameters or the run.
-    replan_every_periods: int | None = NO_REPLAN
+    replan_every_periods: int | None = None
 
     def setup(self, ctx: StrategyContext) -> np.ndarray:
         """The kernel's ``params`` for this run (default: none)."""
@@ -329,10 +325,7 @@ class KernelStrategy:
     def _replan_if_due(self, obs: Observation) -> None:
         """Event mode's half of the replan schedule (the engine's fused loop keeps the other)."""
         if self._replan_at is not None and obs.tick >= self._replan_at:
-            params = self._params
-            self.replan(obs)
-            if self._params is not params:
-                raise TypeError(f"strategy '{self.name}': replan() rebound params; change it in place")
+            self._replan_checked(obs)
             self._replan_at = obs.tick + self.replan_every_periods
 
     def decide(self, obs: Observation) -> Decision:
@@ -413,11 +406,12 @@ class KernelStrategy:
     def fused(self) -> FusedDecide:
         if self.replan_every_periods is None:
             return FusedDecide(type(self).kernel, self._params, self._info)
-        return FusedDecide(type(self).kernel, self._params, self._info, self._replan_fused,
+        return FusedDecide(type(self).kernel, self._params, self._info, self._replan_checked,
                            self.replan_every_periods)  # fmt: skip
 
-    def _replan_fused(self, obs: Observation) -> None:
-        """Fused mode's replan (the engine calls it when due): the same checks as event mode's."""
+    def _replan_checked(self, obs: Observation) -> None:
+        """:meth:`replan`, refusing one that rebound params (both modes: event mode's
+        :meth:`_replan_if_due`, and fused mode's engine, which calls it when due)."""
         params = self._params
         self.replan(obs)
         if self._params is not params:
