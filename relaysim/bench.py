@@ -204,6 +204,22 @@ def child_run(
     return int(rss_kib) / 1024.0, float(total), float(wall)  # ru_maxrss is in KiB on Linux
 
 
+def time_full(
+    scenario: str, strategies: tuple[str, ...], repeat: int, progress=None
+) -> dict[str, list[float]]:
+    """Wall seconds of full-length fused runs with Parquet, each in a fresh process after a
+    warm-up run there, ``repeat`` rounds over ``strategies`` in turn (so a slow spell of the
+    machine falls on all of them): strategy -> run wall s per round."""
+    n = load_scenario(find_scenario(scenario)).duration.control_periods
+    walls: dict[str, list[float]] = {name: [] for name in strategies}
+    for _ in range(repeat):
+        for name in strategies:
+            walls[name].append(child_run(scenario, name, n, "fused", warm_up=True)[2])
+            if progress is not None:
+                progress()
+    return walls
+
+
 def start_times(scenario: str, strategy: str) -> tuple[float, float]:
     """(cold, warm) wall seconds of a fresh process running 1000 periods: with an empty numba
     cache (everything compiles) and with the cache that run left."""

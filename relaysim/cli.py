@@ -635,7 +635,11 @@ def strategies():
     type=click.IntRange(min=1),
     help="record.every_periods for the timed runs.",
 )
-@click.option("--full", is_flag=True, help="Also time one full-length fused capf run (with Parquet).")
+@click.option(
+    "--full",
+    is_flag=True,
+    help="Also time full-length fused runs (with Parquet, fresh processes) of the fusable strategies.",
+)
 @click.option("--startup", is_flag=True, help="Also time cold (empty cache) and warm start.")
 @click.option(
     "--complexity",
@@ -780,16 +784,7 @@ def bench(
     if wind:
         _bench_wind(10 * periods, repeat, every)
     if full:
-        from relaysim.loading import find_scenario, load_scenario
-
-        n = load_scenario(find_scenario(scenario)).duration.control_periods
-        wall = child_run(scenario, "capf", n, "fused", warm_up=True)[2]
-        _, total, first = child_run(scenario, "capf", n, "fused")
-        out.print(
-            f"full {scenario} capf run, fused, {n:,} periods with Parquet: {wall:.2f} s after a "
-            f"warm-up run; {first:.2f} s as a fresh process's first run (numba loads its cached "
-            f"machine code), {total:.2f} s for that whole process with imports"
-        )
+        _bench_full(scenario, tuple(name for name, _, fused, _ in rows if fused is not None), repeat)
     if startup:
         cold, warm = start_times(scenario, "capf")
         out.print(
@@ -824,6 +819,39 @@ def _bench_gym(scenario: str, repeat: int) -> None:
         t.add_row(str(every), f"{rate:,.0f}", f"{1e6 / rate:,.1f}", f"{rate * every:,.0f}", f"{share:.0%}")
     Console(width=max(out.width, 100)).print(t)
     out.print(f"floor: {floor:,.0f} ns per period (fixed's compiled stretch, no SimPy)")
+
+
+def _bench_full(scenario: str, names: tuple[str, ...], repeat: int) -> None:
+    """Full-length fused runs of ``names`` (relaysim.bench.time_full): medians, and each against
+    the first (``fixed`` when it is among them)."""
+    from relaysim.bench import time_full
+    from relaysim.loading import find_scenario, load_scenario
+
+    if not names:
+        return
+    names = tuple(sorted(names, key=lambda name: name != "fixed"))
+    loaded = load_scenario(find_scenario(scenario))
+    n = loaded.duration.control_periods
+    with Progress(
+        TextColumn("full runs"), BarColumn(), MofNCompleteColumn(), console=err, transient=True
+    ) as bar:
+        task = bar.add_task("", total=repeat * len(names))
+        walls = time_full(scenario, names, repeat, lambda: bar.advance(task))
+    med = {name: statistics.median(v) for name, v in walls.items()}
+    t = Table(
+        title=f"full runs: {loaded.name}, {n:,} periods fused with Parquet, median of {repeat}, alternating",
+        min_width=90,
+    )
+    t.caption = (
+        "each run in a fresh process after a warm-up run there (numba's cached code loaded); "
+        "ratios from this one run"
+    )
+    t.add_column("strategy")
+    t.add_column("run s", justify="right")
+    t.add_column(f"/ {names[0]}", justify="right")
+    for name in names:
+        t.add_row(name, f"{med[name]:.3g}", f"{med[name] / med[names[0]]:.2f}x")
+    Console(width=max(out.width, 100)).print(t)
 
 
 def _bench_reference(scenario: str, periods: int, repeat: int, every: int) -> None:

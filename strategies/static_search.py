@@ -19,16 +19,19 @@ works where ``h`` reaches its lower bound, that is within a *reach* ``d_ref (snr
 bound)^(1/alpha)``, so each link's rate is found by comparing its squared 3-D distance with
 each mode's squared reach (and D's): no power or square root per link. It equals
 :func:`time_average` except where rounding puts a distance on the other side of a mode's
-boundary (tests/test_learn_static.py).
+boundary (tests/test_learn_static.py). Its Nelder-Mead is compiled too
+(:func:`power_law_refine`): scipy's algorithm step for step, so the same iterates, without a
+Python call per evaluation (scipy's took half of a replan: 5 ms became 2.5). scipy has no
+compiled form of it, and the port is checked against scipy's result bit for bit.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from functools import partial
 
 import numpy as np
-from scipy.optimize import minimize
 
 from relaysim.channel import ChannelModel
 from relaysim.compiled import step
@@ -39,6 +42,10 @@ from .planning import OBJECTIVES, metric
 #: Candidate centres are evaluated MAX_CHUNK distances at a time (16 MB an array; one
 #: candidate's at a time when that is more).
 MAX_CHUNK = 2_000_000
+
+#: Nelder-Mead's stopping rule (scipy's names): centres within XATOL_M metres and losses
+#: within FATOL, or MAXITER iterations.
+XATOL_M, FATOL, MAXITER = 10.0, 1e-9, 400
 
 
 def time_average(
@@ -62,49 +69,176 @@ PSI, FLOW, FAIR = range(3)
 
 
 @step
-def power_law_j(
-    q: np.ndarray,  # (m, 2) candidate centres
+def power_law_at(
+    x: float,
+    y: float,  # the centre
     nodes: np.ndarray,  # (T, n+1, 2) node positions
     dz2: np.ndarray,  # (n+1,) squared altitude differences
     reach2: np.ndarray,  # (modes,) squared reach of each mode (inf for mode 0)
     rates: np.ndarray,  # (modes,) each mode's rate
     range2: float,  # D squared
     objective: int,  # PSI, FLOW or FAIR
-    out: np.ndarray,  # (m,) J
-) -> None:
-    """J at each centre: the mean over the T position sets of the objective of the links'
+) -> float:
+    """J at one centre: the mean over the T position sets of the objective of the links'
     rates, each link's mode the number of modes after the first whose reach it is within."""
     links, modes, count = nodes.shape[1], reach2.shape[0], nodes.shape[0]
     n = links - 1
-    for k in range(q.shape[0]):
-        x, y = q[k, 0], q[k, 1]
-        total = 0.0
-        for t in range(count):
-            c0 = 0.0
-            uav_sum = 0.0
-            uav_min = math.inf
-            for i in range(links):
-                dx = nodes[t, i, 0] - x
-                dy = nodes[t, i, 1] - y
-                d2 = dx * dx + dy * dy + dz2[i]
-                r = 0.0
-                if d2 <= range2:
-                    m = 0
-                    for j in range(1, modes):
-                        m += d2 <= reach2[j]
-                    r = rates[m]
-                if i == 0:
-                    c0 = r
-                else:
-                    uav_sum += r
-                    uav_min = min(uav_min, r)
-            if objective == PSI:
-                total += c0 + uav_sum
-            elif objective == FLOW:
-                total += min(c0, uav_sum)
+    total = 0.0
+    for t in range(count):
+        c0 = 0.0
+        uav_sum = 0.0
+        uav_min = math.inf
+        for i in range(links):
+            dx = nodes[t, i, 0] - x
+            dy = nodes[t, i, 1] - y
+            d2 = dx * dx + dy * dy + dz2[i]
+            r = 0.0
+            if d2 <= range2:
+                m = 0
+                for j in range(1, modes):
+                    m += d2 <= reach2[j]
+                r = rates[m]
+            if i == 0:
+                c0 = r
             else:
-                total += n * min(c0 / n, uav_min)
-        out[k] = total / count
+                uav_sum += r
+                uav_min = min(uav_min, r)
+        if objective == PSI:
+            total += c0 + uav_sum
+        elif objective == FLOW:
+            total += min(c0, uav_sum)
+        else:
+            total += n * min(c0 / n, uav_min)
+    return total / count
+
+
+@step
+def power_law_j(
+    q: np.ndarray,  # (m, 2) candidate centres
+    nodes: np.ndarray,
+    dz2: np.ndarray,
+    reach2: np.ndarray,
+    rates: np.ndarray,
+    range2: float,
+    objective: int,
+    out: np.ndarray,  # (m,) J
+) -> None:
+    """J (:func:`power_law_at`) at each centre of ``q``."""
+    for k in range(q.shape[0]):
+        out[k] = power_law_at(q[k, 0], q[k, 1], nodes, dz2, reach2, rates, range2, objective)
+
+
+@step
+def _search_loss(
+    x: float,
+    y: float,
+    nodes: np.ndarray,
+    dz2: np.ndarray,
+    reach2: np.ndarray,
+    rates: np.ndarray,
+    range2: float,
+    objective: int,
+    mid_x: float,
+    mid_y: float,
+    spread: float,
+) -> float:
+    """:func:`search_center`'s loss at ``(x, y)``: -J plus its tie-breaker."""
+    value = power_law_at(x, y, nodes, dz2, reach2, rates, range2, objective)
+    return -value + 1e-6 * math.hypot(x - mid_x, y - mid_y) / spread
+
+
+@step
+def _sort_simplex(sim: np.ndarray, fsim: np.ndarray) -> None:
+    """Order the vertices by loss, ties kept in place (as numpy's argsort on three values)."""
+    for i in range(1, fsim.shape[0]):
+        j = i
+        while j > 0 and fsim[j] < fsim[j - 1]:
+            fsim[j], fsim[j - 1] = fsim[j - 1], fsim[j]
+            for k in range(sim.shape[1]):
+                sim[j, k], sim[j - 1, k] = sim[j - 1, k], sim[j, k]
+            j -= 1
+
+
+@step
+def power_law_refine(
+    x0: float,
+    y0: float,
+    nodes: np.ndarray,
+    dz2: np.ndarray,
+    reach2: np.ndarray,
+    rates: np.ndarray,
+    range2: float,
+    objective: int,
+    mid_x: float,
+    mid_y: float,
+    spread: float,
+    xatol: float,
+    fatol: float,
+    maxiter: int,
+    out: np.ndarray,  # (2,) the minimiser found
+) -> float:
+    """Minimise :func:`_search_loss` from ``(x0, y0)`` by Nelder-Mead: scipy 1.17's
+    ``_minimize_neldermead`` step for step (its initial simplex, coefficients rho 1, chi 2,
+    psi 0.5, sigma 0.5, stopping rule and ordering; no bounds, no function-call limit), so the
+    same iterates; returns the loss there. tests/test_learn_static.py checks it against scipy."""
+    sim = np.empty((3, 2))
+    fsim = np.empty(3)
+    sim[0, 0], sim[0, 1] = x0, y0
+    for k in range(2):
+        sim[k + 1, 0], sim[k + 1, 1] = x0, y0
+        sim[k + 1, k] = (1.0 + 0.05) * sim[k + 1, k] if sim[k + 1, k] != 0.0 else 0.00025
+    for k in range(3):
+        fsim[k] = _search_loss(sim[k, 0], sim[k, 1], nodes, dz2, reach2, rates, range2, objective,
+                               mid_x, mid_y, spread)  # fmt: skip
+    _sort_simplex(sim, fsim)
+    iterations = 1
+    while iterations < maxiter:
+        size = 0.0
+        gap = 0.0
+        for j in range(1, 3):
+            size = max(size, abs(sim[j, 0] - sim[0, 0]), abs(sim[j, 1] - sim[0, 1]))
+            gap = max(gap, abs(fsim[0] - fsim[j]))
+        if size <= xatol and gap <= fatol:
+            break
+        bx = (sim[0, 0] + sim[1, 0]) / 2
+        by = (sim[0, 1] + sim[1, 1]) / 2
+        wx, wy = sim[2, 0], sim[2, 1]
+        xr, yr = 2.0 * bx - 1.0 * wx, 2.0 * by - 1.0 * wy
+        fxr = _search_loss(xr, yr, nodes, dz2, reach2, rates, range2, objective, mid_x, mid_y, spread)
+        shrink = False
+        if fxr < fsim[0]:
+            xe, ye = 3.0 * bx - 2.0 * wx, 3.0 * by - 2.0 * wy
+            fxe = _search_loss(xe, ye, nodes, dz2, reach2, rates, range2, objective, mid_x, mid_y, spread)
+            if fxe < fxr:
+                sim[2, 0], sim[2, 1], fsim[2] = xe, ye, fxe
+            else:
+                sim[2, 0], sim[2, 1], fsim[2] = xr, yr, fxr
+        elif fxr < fsim[1]:
+            sim[2, 0], sim[2, 1], fsim[2] = xr, yr, fxr
+        elif fxr < fsim[2]:  # outside contraction
+            xc, yc = 1.5 * bx - 0.5 * wx, 1.5 * by - 0.5 * wy
+            fxc = _search_loss(xc, yc, nodes, dz2, reach2, rates, range2, objective, mid_x, mid_y, spread)
+            if fxc <= fxr:
+                sim[2, 0], sim[2, 1], fsim[2] = xc, yc, fxc
+            else:
+                shrink = True
+        else:  # inside contraction
+            xcc, ycc = 0.5 * bx + 0.5 * wx, 0.5 * by + 0.5 * wy
+            fxcc = _search_loss(xcc, ycc, nodes, dz2, reach2, rates, range2, objective, mid_x, mid_y, spread)
+            if fxcc < fsim[2]:
+                sim[2, 0], sim[2, 1], fsim[2] = xcc, ycc, fxcc
+            else:
+                shrink = True
+        if shrink:
+            for j in range(1, 3):
+                sim[j, 0] = sim[0, 0] + 0.5 * (sim[j, 0] - sim[0, 0])
+                sim[j, 1] = sim[0, 1] + 0.5 * (sim[j, 1] - sim[0, 1])
+                fsim[j] = _search_loss(sim[j, 0], sim[j, 1], nodes, dz2, reach2, rates, range2, objective,
+                                       mid_x, mid_y, spread)  # fmt: skip
+        iterations += 1
+        _sort_simplex(sim, fsim)
+    out[0], out[1] = sim[0, 0], sim[0, 1]
+    return fsim[0]
 
 
 class PowerLawAverage:
@@ -129,6 +263,42 @@ class PowerLawAverage:
         power_law_j(q, nodes, self.dz2, self.reach2, self.rates, self.range2, self.objective, out)
         return out
 
+    def refine(
+        self, start: np.ndarray, node_xy: np.ndarray, mid: np.ndarray, spread: float
+    ) -> tuple[np.ndarray, float]:
+        """:func:`search_center`'s Nelder-Mead from ``start``, compiled (:func:`power_law_refine`):
+        (the minimiser, the loss there), as scipy's ``minimize`` would return them."""
+        nodes = np.ascontiguousarray(node_xy, dtype=np.float64)
+        x = np.empty(2)
+        fun = power_law_refine(
+            float(start[0]), float(start[1]), nodes, self.dz2, self.reach2, self.rates, self.range2,
+            self.objective, float(mid[0]), float(mid[1]), spread, XATOL_M, FATOL, MAXITER, x,
+        )  # fmt: skip
+        return x, fun
+
+
+def scipy_refine(
+    average: Callable[[np.ndarray, np.ndarray], np.ndarray],
+    start: np.ndarray,
+    node_xy: np.ndarray,
+    mid: np.ndarray,
+    spread: float,
+) -> tuple[np.ndarray, float]:
+    """:func:`search_center`'s local search by scipy's Nelder-Mead from ``start``: (the
+    minimiser, the loss there). The loss is -J plus a tie-breaker (J is piecewise constant):
+    prefer the centre of a plateau, nearer ``mid`` (the mean of the nodes' positions), by at
+    most 1e-6 of J's unit over the ``spread``, so never another plateau."""
+
+    from scipy.optimize import minimize  # here: half a second to import, and only static-best needs it
+
+    def loss(q: np.ndarray) -> float:
+        value = average(q[None, :], node_xy)[0]
+        return -value + 1e-6 * float(np.hypot(*(q - mid))) / spread
+
+    options = {"xatol": XATOL_M, "fatol": FATOL, "maxiter": MAXITER}
+    res = minimize(loss, start, method="Nelder-Mead", options=options)
+    return res.x, float(res.fun)
+
 
 def search_center(
     average: Callable[[np.ndarray, np.ndarray], np.ndarray],
@@ -148,26 +318,21 @@ def search_center(
     xs = np.linspace(lo[0], hi[0], grid)
     ys = np.linspace(lo[1], hi[1], grid)
     cand = np.stack(np.meshgrid(xs, ys, indexing="ij"), axis=-1).reshape(-1, 2)
-    per_chunk = max(1, MAX_CHUNK // (count * nodes))  # candidates a chunk (64 chunks at least)
-    chunks = np.array_split(cand, max(64, -(-len(cand) // per_chunk)))
     scored = node_xy if coarse_xy is None else coarse_xy
-    values = np.concatenate([average(c, scored) for c in chunks])
-    # Tie-breaker: J is piecewise constant; prefer the centre of a plateau (nearer the mean of
-    # the nodes' positions), without changing which plateau is best.
     spread = float(np.hypot(*(hi - lo))) or 1.0
     mid = node_xy.reshape(-1, 2).mean(axis=0)
-
-    def loss(q: np.ndarray) -> float:
-        value = average(q[None, :], node_xy)[0]
-        return -value + 1e-6 * float(np.hypot(*(q - mid))) / spread
-
+    if hasattr(average, "refine"):  # compiled: every candidate in one call, Nelder-Mead compiled
+        values, refine = average(cand, scored), average.refine
+    else:  # J in numpy: bounded memory a call, scipy's Nelder-Mead
+        per_chunk = max(1, MAX_CHUNK // (count * nodes))  # candidates a chunk (64 chunks at least)
+        chunks = np.array_split(cand, max(64, -(-len(cand) // per_chunk)))
+        values = np.concatenate([average(c, scored) for c in chunks])
+        refine = partial(scipy_refine, average)
     best_q, best_loss = cand[int(np.argmax(values))], math.inf
     for start in cand[np.argsort(-values)[:starts]]:
-        res = minimize(
-            loss, start, method="Nelder-Mead", options={"xatol": 10.0, "fatol": 1e-9, "maxiter": 400}
-        )
-        if res.fun < best_loss:
-            best_q, best_loss = res.x, float(res.fun)
+        x, fun = refine(start, node_xy, mid, spread)
+        if fun < best_loss:
+            best_q, best_loss = x, fun
     value = float(average(best_q[None, :], node_xy)[0])
     top = cand[int(np.argmax(values))]
     on_top = float(values.max()) if coarse_xy is None else float(average(top[None, :], node_xy)[0])

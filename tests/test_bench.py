@@ -7,6 +7,7 @@ import re
 from click.testing import CliRunner
 
 from relaysim.cli import cli
+from relaysim.loading import find_scenario
 
 
 def bench(*args):
@@ -72,3 +73,21 @@ def test_a_strategy_that_replans_has_no_floor_and_the_table_says_so():
 
     assert time_floor("paper-s2", "learn-static", 1000, 1) is None
     assert time_floor("paper-s2", "fixed", 1000, 1).median_ns > 0
+
+
+def test_full_runs_are_timed_for_every_fusable_strategy_against_fixed(tmp_path):
+    short = tmp_path / "short.yaml"
+    default = find_scenario("default")
+    short.write_text(f"extends: {default}\nname: short\nduration: {{control_periods: 3000}}\n")
+    out = bench("--scenario", str(short), "--strategies", "learn-static,fixed", "--no-reference", "--full")
+    text = " ".join(out.split())
+    assert "full runs: short, 3,000 periods fused with Parquet, median of 1, alternating" in text
+    full = out[out.index("full runs") :]
+    seconds = {}
+    for name in ("fixed", "learn-static"):
+        m = re.search(r"│ " + re.escape(name) + r"\s*│\s*([\d.e-]+)\s*│\s*([\d.]+)x", full)
+        assert m, name
+        seconds[name], ratio = float(m.group(1)), float(m.group(2))
+        assert seconds[name] > 0
+        assert abs(ratio - seconds[name] / seconds["fixed"]) < 0.02  # three digits shown
+    assert full.index("│ fixed ") < full.index("│ learn-static ")  # fixed first, the reference

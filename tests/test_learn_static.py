@@ -18,7 +18,7 @@ from relaysim.testing import check_strategy
 from relaysim_strategies.fixed import Param
 from relaysim_strategies.learn_static import LearnStatic, LearnTrack
 from relaysim_strategies.static_best import StaticBest
-from relaysim_strategies.static_search import PowerLawAverage, time_average
+from relaysim_strategies.static_search import PowerLawAverage, scipy_refine, time_average
 
 #: Fading off: a Rician K-factor of 60 dB leaves |g|^2 within 0.01 dB of 1.
 NO_FADING = {"k_factor_gs_db": 60.0, "k_factor_air_db": 60.0}
@@ -112,6 +112,26 @@ def test_the_compiled_objective_is_static_bests():
         slow = time_average(ctx.channel, ctx.rate_table, objective, q, xy, ctx.relay_altitude_m)
         fast = PowerLawAverage(ctx.channel, ctx.rate_table, objective, ctx.relay_altitude_m)(q, xy)
         np.testing.assert_allclose(fast, slow, rtol=1e-12, atol=0)
+
+
+def test_the_compiled_local_search_is_scipys_nelder_mead():
+    """PowerLawAverage.refine (Nelder-Mead compiled) against scipy's minimize on the same loss
+    (static_search.scipy_refine): the same minimiser and loss to the last bit, from grid-like
+    and random starts, for every objective."""
+    s = scenario()
+    ctx = make_context(s, oracle=True)
+    xy = ctx.oracle.positions(np.linspace(0, 1200, 121))
+    mid, spread = xy.reshape(-1, 2).mean(axis=0), 350_000.0
+    starts = np.random.default_rng(2).uniform([100000, -100000], [400000, 100000], (12, 2))
+    starts[0] = (0.0, 0.0)  # scipy's zero-coordinate simplex step
+    for objective in ("psi", "flow", "fair"):
+        average = PowerLawAverage(ctx.channel, ctx.rate_table, objective, ctx.relay_altitude_m)
+        for start in starts:
+            x, fun = average.refine(start, xy, mid, spread)
+            x_ref, fun_ref = scipy_refine(average, start, xy, mid, spread)
+            assert fun == fun_ref and np.array_equal(x, x_ref), (objective, start)
+            at_start = -average(start[None, :], xy)[0] + 1e-6 * np.hypot(*(start - mid)) / spread
+            assert fun <= at_start  # never worse than where it began
 
 
 def learned_over_whole_laps(tmp_path, objective):
