@@ -1,32 +1,44 @@
-"""Link model: 3-D distance, mean SNR from a link budget, Rician fading, and the range limit D.
+"""Link model: geometry (a flat or a round Earth), mean SNR (the paper's law or a tabulated
+model such as ITU-R P.528), fading and slow variability, and the range limit D.
 
 For link i (0 = ground station, 1..n = mission UAVs) the CSI is the instantaneous linear SNR
 
-    h_i = snr_mean(d_i) * |g_i|^2,    snr_mean(d) = snr_ref * (d_ref / d) ** alpha
+    h_i = snr_mean_i(geometry, u_i(t)) * |g_i(t)|^2
 
-(paper assumption 3: LOS, received power falling with the square of distance), with ``d_i`` the
-3-D distance from the relay at its current altitude. ``g_i`` is unit-power
-Rician fading with K-factor K whose diffuse part follows a first-order Gauss-Markov process with
-correlation ``rho = exp(-Tc / coherence_time)`` between control periods. Beyond the range limit D
-(paper eq. 1) a link carries nothing. Fading depends on time only, never on what the relay does,
-so two strategies run with the same seed see the same fading (common random numbers).
+Under the paper's law (``channel.model: paper``, the default) ``snr_mean(d) = snr_ref (d_ref /
+d) ** alpha`` in the 3-D distance ``d_i`` from the relay at its current altitude (paper
+assumption 3: LOS, power falling with the square of distance). A tabulated model
+(relaysim.channel_models) gives each link's SNR in dB over the ground distance and the time
+percentage; ``u_i`` is its slow variability (:class:`SlowVariability`; the median when off).
+``g_i`` is unit-power Rician fading with K-factor K whose diffuse part follows a first-order
+Gauss-Markov process with correlation ``rho = exp(-Tc / coherence_time)`` between control
+periods. On a round Earth (``channel.earth: sphere``) the distance is the chord between the two
+heights over the ground distance, and a link beyond the two radio horizons (4/3 Earth) has no
+signal. A link carries something only within the range limit D (paper eq. 1; none if null)
+and with a signal (h > 0). Fading and the slow variability depend on time only, never on what
+the relay does, so two strategies run with the same seed see the same channel (common random
+numbers).
 
-The law is written once, as the compiled scalars :func:`mean_snr` and :func:`dz2_at`. The engine
-(:func:`link_csi`, and the altitude term as the relay climbs) and the planners' predictions
-(:class:`ChannelModel`, through the compiled batches :func:`mean_csi_grid` and
-:func:`mean_csi_grad`) all call them, so a prediction at the relay's position and altitude is
-bit for bit the engine's CSI without fading.
+The law is written once, as the compiled scalar :func:`link_mean_snr` (with :func:`mean_snr`,
+:func:`table_snr_db` and :func:`dz2_at`). The engine (:func:`link_csi`, and the geometry as the
+relay climbs) and the planners' predictions (:class:`ChannelModel`, through the compiled
+batches :func:`mean_csi_grid` and :func:`mean_csi_grad`) all call it, so a prediction at the
+relay's position and altitude is bit for bit the engine's CSI without fading (at the median).
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from relaysim.compiled import kernel, step
-from relaysim.layout import ChannelParam
+from relaysim.layout import ChannelParam, LinkGeo
+
+if TYPE_CHECKING:
+    from relaysim.channel_models import Table
 
 BOLTZMANN_J_K = 1.380649e-23
 SPEED_OF_LIGHT_MPS = 299_792_458.0
@@ -60,13 +72,104 @@ def mean_snr(d: float, snr_ref: float, d_ref: float, alpha: float) -> float:
     return snr_ref * (g * g if alpha == 2.0 else g**alpha)
 
 
+#: The round Earth: its mean radius (m) and the effective-radius factor of the standard
+#: atmosphere's refraction (the 4/3 Earth of ITU-R P.834 and P.528's radio horizon).
+EARTH_RADIUS_M = 6_371_000.0
+EFFECTIVE_EARTH_K = 4.0 / 3.0
+
+#: ChannelParam.MODEL codes: the paper's law in 3-D distance, or a table over ground distance.
+PAPER, TABULATED = 0.0, 1.0
+
+
+@kernel
+def horizon_m(h: float) -> float:
+    """Ground distance (m) from a point at height ``h`` (m) to its radio horizon on the 4/3
+    Earth: the arc ``a_e acos(a_e / (a_e + h))`` of the effective sphere of radius ``a_e``."""
+    a_e = EFFECTIVE_EARTH_K * EARTH_RADIUS_M
+    return a_e * math.acos(a_e / (a_e + max(h, 0.0)))
+
+
 @kernel
 def dz2_at(z: float, node_alt: np.ndarray, out: np.ndarray) -> None:
-    """The squared altitude differences of the links, ``(z - node_alt) ** 2``, for a relay at
-    altitude ``z``, into ``out``."""
-    for i in range(out.shape[0]):
+    """The links' geometry for a relay at altitude ``z`` into ``out`` (LinkGeo blocks): the
+    squared altitude differences ``(z - node_alt) ** 2``, then (when ``out`` holds them) the
+    round Earth's chord factors ``4 (R + h_i)(R + z)`` and squared radio horizons."""
+    n = node_alt.shape[0]
+    for i in range(n):
         d = z - node_alt[i]
         out[i] = d * d
+    if out.shape[0] >= 3 * n:
+        r = EARTH_RADIUS_M
+        reach = horizon_m(z)
+        for i in range(n):
+            out[LinkGeo.CHORD * n + i] = 4.0 * (r + node_alt[i]) * (r + z)
+            s = reach + horizon_m(node_alt[i])
+            out[LinkGeo.HORIZON2 * n + i] = s * s
+
+
+@kernel
+def table_snr_db(s: float, u: float, i: int, chan: np.ndarray) -> tuple[float, float]:
+    """A tabulated model's SNR (dB) of link ``i`` at ground distance ``s`` (m) and normal
+    quantile ``u`` of the time percentage, and its slope in ``s`` (dB/m): linear in distance
+    and in the quantile between the table's points (clamped to its percentages). Beyond the
+    table's last distance: -inf (nothing gets through)."""
+    step, n_d, n_p = chan[ChannelParam.D_STEP], int(chan[ChannelParam.N_D]), int(chan[ChannelParam.N_P])
+    x = s / step
+    k = int(x)
+    if k >= n_d - 1:
+        return -math.inf, 0.0
+    a = x - k
+    u_at, at = int(chan[ChannelParam.U_AT]), int(chan[ChannelParam.TABLE_AT]) + (i * n_d + k) * n_p
+    j, b = 0, 0.0
+    if n_p > 1:
+        if u <= chan[u_at]:
+            j, b = 0, 0.0
+        elif u >= chan[u_at + n_p - 1]:
+            j, b = n_p - 2, 1.0
+        else:
+            while chan[u_at + j + 1] < u:
+                j += 1
+            b = (u - chan[u_at + j]) / (chan[u_at + j + 1] - chan[u_at + j])
+        lo = chan[at + j] + b * (chan[at + j + 1] - chan[at + j])
+        hi = chan[at + n_p + j] + b * (chan[at + n_p + j + 1] - chan[at + n_p + j])
+    else:
+        lo, hi = chan[at], chan[at + 1]
+    if lo == -math.inf or hi == -math.inf:  # no signal at one end (0 * inf would be nan)
+        return -math.inf, 0.0
+    return lo + a * (hi - lo), (hi - lo) / step
+
+
+#: dB to a linear ratio: 10^(x/10) = exp(x * DB).
+DB = math.log(10.0) / 10.0
+
+
+@kernel
+def link_mean_snr(
+    dx: float, dy: float, i: int, u: float, geo: np.ndarray, chan: np.ndarray
+) -> tuple[float, float]:
+    """(mean SNR, 3-D distance) of link ``i`` with the node ``(dx, dy)`` from the relay, the
+    links' geometry ``geo`` (LinkGeo) and the slow variability's quantile ``u`` (0: the
+    median): the channel's one law. A flat Earth's distance is ``sqrt(dx^2 + dy^2 + dz^2)``; a
+    round one's is the chord between the two heights over the ground distance ``s =
+    sqrt(dx^2 + dy^2)`` (the plane's distances read as distances along the ground), and a link
+    beyond the two radio horizons has no signal (SNR 0)."""
+    s2 = dx * dx + dy * dy
+    if chan[ChannelParam.SPHERE] == 0.0:
+        d = math.sqrt(s2 + geo[i])
+        s = 0.0
+        if chan[ChannelParam.MODEL] != PAPER:
+            s = math.sqrt(s2)
+    else:
+        n = geo.shape[0] // 3
+        s = math.sqrt(s2)
+        half = math.sin(s / (2.0 * EARTH_RADIUS_M))
+        d = math.sqrt(geo[i] + geo[LinkGeo.CHORD * n + i] * half * half)
+        if s2 > geo[LinkGeo.HORIZON2 * n + i]:
+            return 0.0, d
+    if chan[ChannelParam.MODEL] == PAPER:
+        return mean_snr(d, chan[ChannelParam.SNR_REF], chan[ChannelParam.D_REF], chan[ChannelParam.ALPHA]), d
+    db, _ = table_snr_db(s, u, i, chan)
+    return math.exp(db * DB), d
 
 
 @kernel
@@ -74,71 +177,91 @@ def link_csi(
     relay_x: float,
     relay_y: float,
     node_xy: np.ndarray,  # (n+1, 2)
-    dz2: np.ndarray,  # (n+1,) squared altitude differences
-    fade: np.ndarray,  # (n+1,) |g|^2
+    dz2: np.ndarray,  # LinkGeo blocks of (n+1,)
+    fade: np.ndarray,  # (n+1,) |g|^2, then (n+1,) the slow variability's quantiles when it is on
     params: np.ndarray,  # ChannelParam slots
     h_out: np.ndarray,  # (n+1,) filled with CSI
     d_out: np.ndarray,  # (n+1,) filled with 3-D distance
 ) -> None:
-    """True CSI and distance of every link at one instant."""
-    snr_ref = params[ChannelParam.SNR_REF]
-    d_ref, alpha = params[ChannelParam.D_REF], params[ChannelParam.ALPHA]
-    for i in range(node_xy.shape[0]):
-        dx = node_xy[i, 0] - relay_x
-        dy = node_xy[i, 1] - relay_y
-        d = math.sqrt(dx * dx + dy * dy + dz2[i])
+    """True CSI and distance of every link at one instant: the links' time-only randomness
+    ``fade`` is their fast fading |g|^2 and, for a tabulated model with time variability, the
+    normal quantiles of its slow process after them (:class:`SlowVariability`)."""
+    n = node_xy.shape[0]
+    slow = fade.shape[0] > n
+    for i in range(n):
+        u = fade[n + i] if slow else 0.0
+        h, d = link_mean_snr(node_xy[i, 0] - relay_x, node_xy[i, 1] - relay_y, i, u, dz2, params)
         d_out[i] = d
-        h_out[i] = mean_snr(d, snr_ref, d_ref, alpha) * fade[i]
+        h_out[i] = h * fade[i]
 
 
 @step
 def mean_csi_grid(
     q: np.ndarray,  # (m, 2) relay positions
     nodes: np.ndarray,  # (T, n+1, 2) node positions, T sets of them
-    dz2: np.ndarray,  # (n+1,)
+    dz2: np.ndarray,  # LinkGeo blocks of (n+1,)
     params: np.ndarray,  # ChannelParam slots
     h_out: np.ndarray,  # (m, T, n+1) mean CSI, no fading
     d_out: np.ndarray,  # (m, T, n+1) 3-D distance
 ) -> None:
     """Mean CSI and distance of every link for every relay position against every set of node
-    positions: :func:`link_csi` without fading, over a batch."""
-    snr_ref = params[ChannelParam.SNR_REF]
-    d_ref, alpha = params[ChannelParam.D_REF], params[ChannelParam.ALPHA]
+    positions: :func:`link_csi` without fading (and a tabulated model's median), over a batch."""
     for k in range(q.shape[0]):
         x, y = q[k, 0], q[k, 1]
         for t in range(nodes.shape[0]):
             for i in range(nodes.shape[1]):
-                dx = nodes[t, i, 0] - x
-                dy = nodes[t, i, 1] - y
-                d = math.sqrt(dx * dx + dy * dy + dz2[i])
+                h, d = link_mean_snr(nodes[t, i, 0] - x, nodes[t, i, 1] - y, i, 0.0, dz2, params)
                 d_out[k, t, i] = d
-                h_out[k, t, i] = mean_snr(d, snr_ref, d_ref, alpha)
+                h_out[k, t, i] = h
 
 
 @step
 def mean_csi_grad(
     q: np.ndarray,  # (N, 2) relay positions
     nodes: np.ndarray,  # (N, n+1, 2) node positions, one set for each relay position
-    dz2: np.ndarray,  # (n+1,)
+    dz2: np.ndarray,  # LinkGeo blocks of (n+1,)
     params: np.ndarray,  # ChannelParam slots
     h_out: np.ndarray,  # (N, n+1) mean CSI, no fading
     grad_out: np.ndarray,  # (N, n+1, 2) dh/dq
 ) -> None:
     """Mean CSI of each relay position ``q[k]`` against its own node positions ``nodes[k]``, and
-    its gradient in the relay's position: with ``r = q - p`` and ``d^2 = |r|^2 + dz^2``,
-    ``dh/dq = -alpha h / d^2 * r`` (from ``h = snr_ref d_ref^alpha (d^2)^(-alpha/2)``)."""
-    snr_ref = params[ChannelParam.SNR_REF]
-    d_ref, alpha = params[ChannelParam.D_REF], params[ChannelParam.ALPHA]
+    its gradient in the relay's position. With ``r = q - p``: on a flat Earth under the paper's
+    law, ``d^2 = |r|^2 + dz^2`` and ``dh/dq = -alpha h / d^2 * r`` (from ``h = snr_ref
+    d_ref^alpha (d^2)^(-alpha/2)``); otherwise ``dh/dq = dh/ds r / s`` with ``s = |r|`` the ground
+    distance (a round Earth's chord, or a table's slope; 0 beyond the horizon)."""
+    sphere = params[ChannelParam.SPHERE] != 0.0
+    paper = params[ChannelParam.MODEL] == PAPER
+    alpha = params[ChannelParam.ALPHA]
+    n = nodes.shape[1]
     for k in range(q.shape[0]):
-        for i in range(nodes.shape[1]):
+        for i in range(n):
             rx = q[k, 0] - nodes[k, i, 0]
             ry = q[k, 1] - nodes[k, i, 1]
-            d2 = rx * rx + ry * ry + dz2[i]
-            h = mean_snr(math.sqrt(d2), snr_ref, d_ref, alpha)
+            if paper and not sphere:
+                d2 = rx * rx + ry * ry + dz2[i]
+                h = mean_snr(math.sqrt(d2), params[ChannelParam.SNR_REF], params[ChannelParam.D_REF], alpha)
+                h_out[k, i] = h
+                c = -alpha * (h / d2)
+                grad_out[k, i, 0] = c * rx
+                grad_out[k, i, 1] = c * ry
+                continue
+            h, d = link_mean_snr(-rx, -ry, i, 0.0, dz2, params)
             h_out[k, i] = h
-            c = -alpha * (h / d2)
-            grad_out[k, i, 0] = c * rx
-            grad_out[k, i, 1] = c * ry
+            s = math.sqrt(rx * rx + ry * ry)
+            dh_ds = 0.0
+            if h > 0.0 and s > 0.0:
+                if paper:  # h ~ d^-alpha, d^2 = dz^2 + chord sin^2(s / 2R)
+                    dd_ds = (
+                        dz2[LinkGeo.CHORD * (dz2.shape[0] // 3) + i]
+                        * math.sin(s / EARTH_RADIUS_M)
+                        / (4.0 * EARTH_RADIUS_M * d)
+                    )
+                    dh_ds = -alpha * h / d * dd_ds
+                else:
+                    _, slope = table_snr_db(s, 0.0, i, params)
+                    dh_ds = h * DB * slope
+            grad_out[k, i, 0] = dh_ds * rx / s if s > 0.0 else 0.0
+            grad_out[k, i, 1] = dh_ds * ry / s if s > 0.0 else 0.0
 
 
 @step
@@ -199,6 +322,35 @@ class FadingStream:
         return out
 
 
+@kernel
+def gauss_markov_block(u: np.ndarray, rho: float, innovations: np.ndarray, out: np.ndarray) -> None:
+    """Advance a stationary standard-normal first-order Gauss-Markov process ``u[0]`` over a
+    block, one value per period into ``out``: ``u <- rho u + sqrt(1 - rho^2) e``."""
+    s = math.sqrt(1.0 - rho * rho)
+    x = u[0]
+    for j in range(innovations.shape[0]):
+        x = rho * x + s * innovations[j]
+        out[j] = x
+    u[0] = x
+
+
+class SlowVariability:
+    """The slow time variability of one link under a tabulated model: a standard normal ``u``
+    with correlation ``rho = exp(-Tc / correlation_time)`` between control periods, read as the
+    normal quantile of the time percentage (``p = 100 Phi(u)``) at which the table is looked up.
+    Like fading, it depends on time only (common random numbers)."""
+
+    def __init__(self, rng: np.random.Generator, rho: float) -> None:
+        self._rng = rng
+        self._rho = float(rho)
+        self._u = rng.standard_normal(1)  # the stationary distribution
+
+    def next_block(self, periods: int) -> np.ndarray:
+        out = np.empty(periods)
+        gauss_markov_block(self._u, self._rho, self._rng.standard_normal(periods), out)
+        return out
+
+
 def _as_float(a) -> np.ndarray:
     return np.ascontiguousarray(a, dtype=np.float64)
 
@@ -211,6 +363,10 @@ class ChannelModel:
     (``relay_altitude_m``, the relay's constant altitude when the energy model is off). Relay
     positions ``(..., 2)`` are set against node position sets ``(..., n+1, 2)`` as an outer
     product: the result has shape ``relay_xy.shape[:-1] + node_xy.shape[:-2] + (n+1,)``.
+
+    ``table`` (a tabulated model's, :class:`relaysim.channel_models.Table`): the SNR in dB of
+    each link over ground distance and time percentage, in place of the paper's law; ``sphere``:
+    the round Earth's geometry and radio horizon (docs/model.md, "Propagation").
     """
 
     snr_ref: float
@@ -219,21 +375,34 @@ class ChannelModel:
     range_m: float
     relay_altitude_m: float
     node_altitudes_m: np.ndarray  # (n+1,)
+    sphere: bool = False
+    table: Table | None = None
 
     @property
     def params(self) -> np.ndarray:
-        """Packed parameters for :func:`link_csi` and the batches (slots: ChannelParam)."""
-        p = np.empty(len(ChannelParam))
+        """Packed parameters for :func:`link_csi` and the batches (slots: ChannelParam, then a
+        tabulated model's quantiles and SNRs)."""
+        t = self.table
+        extra = 0 if t is None else t.u.size + t.snr_db.size
+        p = np.zeros(len(ChannelParam) + extra)
         p[ChannelParam.SNR_REF], p[ChannelParam.D_REF] = self.snr_ref, self.d_ref_m
         p[ChannelParam.ALPHA], p[ChannelParam.RANGE] = self.path_loss_exponent, self.range_m
+        p[ChannelParam.MODEL] = PAPER if t is None else TABULATED
+        p[ChannelParam.SPHERE] = 1.0 if self.sphere else 0.0
+        if t is not None:
+            u_at = len(ChannelParam)
+            p[ChannelParam.D_STEP], p[ChannelParam.N_D], p[ChannelParam.N_P] = t.step_m, t.n_d, t.u.size
+            p[ChannelParam.U_AT], p[ChannelParam.TABLE_AT] = u_at, u_at + t.u.size
+            p[u_at : u_at + t.u.size] = t.u
+            p[u_at + t.u.size :] = t.snr_db.reshape(-1)
         return p
 
     def dz2_for(self, altitude_m: float | None = None) -> np.ndarray:
-        """Squared altitude differences of the links for a relay at ``altitude_m`` (default the
-        scenario's), by :func:`dz2_at`."""
+        """The links' geometry for a relay at ``altitude_m`` (default the scenario's), by
+        :func:`dz2_at`: LinkGeo blocks, the squared altitude differences first."""
         z = self.relay_altitude_m if altitude_m is None else altitude_m
         alts = _as_float(self.node_altitudes_m)
-        out = np.empty(alts.shape[0])
+        out = np.empty(len(LinkGeo) * alts.shape[0])
         dz2_at(float(z), alts, out)
         return out
 
@@ -243,7 +412,8 @@ class ChannelModel:
         return self.dz2_for()
 
     def snr_mean(self, distance_m) -> np.ndarray:
-        """Mean linear SNR at 3-D distance ``distance_m`` (any shape; :func:`mean_snr`)."""
+        """The paper's law: mean linear SNR at 3-D distance ``distance_m`` (any shape;
+        :func:`mean_snr`)."""
         d = _as_float(distance_m)
         out = np.empty(d.size)
         _mean_snr_of(d.reshape(-1), self.params, out)
@@ -284,5 +454,6 @@ class ChannelModel:
         return h, grad
 
     def in_range(self, distance_m) -> np.ndarray:
-        """Whether a link at ``distance_m`` can carry anything (within the range limit D)."""
+        """Whether a link at ``distance_m`` is within the range limit D (a link carries
+        something only there and with a signal: SNR > 0)."""
         return np.asarray(distance_m) <= self.range_m

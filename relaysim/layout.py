@@ -253,12 +253,33 @@ LINK_RECORD = tuple(
 class ChannelParam(Layout):
     """Private: slots of the channel's packed parameters (``ChannelModel.params``, the run
     state's ``chan``; relaysim.channel): the mean SNR at the reference distance, that distance
-    (m), the path-loss exponent, the range limit D (m)."""
+    (m), the path-loss exponent, the range limit D (m; inf: none); the model (``PAPER`` or
+    ``TABULATED``), the round Earth (1.0) or a flat one (0.0); a tabulated model's table: its
+    distance step (m), distances, time percentages, and where its percentages' normal quantiles
+    and its SNRs (dB) start in the array (after these slots)."""
 
     SNR_REF = auto()
     D_REF = auto()
     ALPHA = auto()
     RANGE = auto()
+    MODEL = auto()
+    SPHERE = auto()
+    D_STEP = auto()
+    N_D = auto()
+    N_P = auto()
+    U_AT = auto()
+    TABLE_AT = auto()
+
+
+class LinkGeo(Layout):
+    """Private: the blocks of a run's link geometry for the relay's altitude (the state's ``dz2``,
+    ``ChannelModel.dz2_for``; relaysim.channel), each ``n+1`` long: the squared altitude
+    differences, the round Earth's chord factor ``4 (R + h_i)(R + z)`` and the squared radio
+    horizon (m^2) of each link."""
+
+    DZ2 = auto()
+    CHORD = auto()
+    HORIZON2 = auto()
 
 
 class RateRow(Layout):

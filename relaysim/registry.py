@@ -1,4 +1,5 @@
-"""Strategy discovery through the ``relaysim.strategies`` entry-point group.
+"""Plugin discovery through entry-point groups: strategies (``relaysim.strategies``) and
+channel models (``relaysim.channels``).
 
 Entry points are read on first use and cached; nothing is imported until a strategy is asked
 for. Two distributions registering the same name produce a warning and the first one wins. A
@@ -11,18 +12,19 @@ import difflib
 import importlib
 import warnings
 from dataclasses import dataclass
-from functools import cache
 from importlib.metadata import EntryPoint, entry_points
 from typing import Any
 
-from relaysim.errors import PLUGIN_ERRORS, StrategyLoadError, StrategyNotFoundError
+from relaysim.errors import PLUGIN_ERRORS, ScenarioError, StrategyLoadError, StrategyNotFoundError
 
 GROUP = "relaysim.strategies"
+#: The channel models' group (relaysim.channel_models).
+CHANNEL_GROUP = "relaysim.channels"
 
 
 @dataclass(frozen=True, slots=True)
 class StrategyInfo:
-    """Where a strategy comes from."""
+    """Where a strategy (or a channel model) comes from."""
 
     name: str
     target: str  # "module:attr"
@@ -30,65 +32,91 @@ class StrategyInfo:
     version: str
 
 
-@cache
-def _entry_points() -> dict[str, EntryPoint]:
-    found: dict[str, EntryPoint] = {}
-    for ep in entry_points(group=GROUP):
-        if ep.name in found and found[ep.name].value != ep.value:
-            warnings.warn(
-                f"strategy '{ep.name}' is registered twice ({found[ep.name].value} and "
-                f"{ep.value}); using {found[ep.name].value}",
-                RuntimeWarning,
-                stacklevel=3,
-            )
-            continue
-        found.setdefault(ep.name, ep)
-    return found
+class Plugins:
+    """The plugins of one entry-point group: ``kind`` names them in messages, ``missing`` and
+    ``broken`` are the errors raised for an unknown name and for one that fails to load."""
+
+    def __init__(self, group: str, kind: str, missing: type[Exception], broken: type[Exception]) -> None:
+        self.group, self.kind, self.missing, self.broken = group, kind, missing, broken
+        self._found: dict[str, EntryPoint] | None = None
+
+    def entry_points(self) -> dict[str, EntryPoint]:
+        if self._found is None:
+            found: dict[str, EntryPoint] = {}
+            for ep in entry_points(group=self.group):
+                if ep.name in found and found[ep.name].value != ep.value:
+                    warnings.warn(
+                        f"{self.kind} '{ep.name}' is registered twice ({found[ep.name].value} and "
+                        f"{ep.value}); using {found[ep.name].value}",
+                        RuntimeWarning,
+                        stacklevel=4,
+                    )
+                    continue
+                found.setdefault(ep.name, ep)
+            self._found = found
+        return self._found
+
+    def refresh(self) -> None:
+        self._found = None
+
+    def available(self) -> list[str]:
+        return sorted(self.entry_points())
+
+    def info(self, name: str) -> StrategyInfo:
+        if ":" in name and name not in self.entry_points():
+            module = name.partition(":")[0]
+            return StrategyInfo(name, name, module.split(".")[0], "")
+        ep = self.lookup(name)
+        dist = ep.dist
+        return StrategyInfo(name, ep.value, dist.name if dist else "?", dist.version if dist else "?")
+
+    def lookup(self, name: str) -> EntryPoint:
+        eps = self.entry_points()
+        if name not in eps:
+            near = difflib.get_close_matches(name, list(eps), n=1)
+            hint = f"did you mean '{near[0]}'? " if near else ""
+            installed = ", ".join(sorted(eps)) or "none"
+            raise self.missing(f"unknown {self.kind} '{name}'; {hint}installed: {installed}")
+        return eps[name]
+
+    def load(self, name: str) -> Any:
+        """The class or factory registered as ``name`` (or named ``module:attr``)."""
+        if ":" in name and name not in self.entry_points():
+            module, _, attr = name.partition(":")
+            try:
+                return getattr(importlib.import_module(module), attr)
+            except PLUGIN_ERRORS as exc:  # report any import failure (or exit) in one line
+                raise self.broken(f"cannot load {self.kind} '{name}': {type(exc).__name__}: {exc}") from None
+        ep = self.lookup(name)
+        try:
+            return ep.load()
+        except PLUGIN_ERRORS as exc:
+            raise self.broken(
+                f"{self.kind} '{name}' (entry point {ep.value}) failed to load: {type(exc).__name__}: {exc}"
+            ) from None
+
+
+STRATEGIES = Plugins(GROUP, "strategy", StrategyNotFoundError, StrategyLoadError)
+CHANNELS = Plugins(CHANNEL_GROUP, "channel model", ScenarioError, ScenarioError)
 
 
 def refresh() -> None:
     """Forget cached entry points (after installing a plugin in the same process)."""
-    _entry_points.cache_clear()
+    STRATEGIES.refresh()
+    CHANNELS.refresh()
 
 
 def available() -> list[str]:
-    return sorted(_entry_points())
+    return STRATEGIES.available()
 
 
 def info(name: str) -> StrategyInfo:
-    if ":" in name and name not in _entry_points():
-        module = name.partition(":")[0]
-        return StrategyInfo(name, name, module.split(".")[0], "")
-    ep = _lookup(name)
-    dist = ep.dist
-    return StrategyInfo(name, ep.value, dist.name if dist else "?", dist.version if dist else "?")
-
-
-def _lookup(name: str) -> EntryPoint:
-    eps = _entry_points()
-    if name not in eps:
-        near = difflib.get_close_matches(name, list(eps), n=1)
-        hint = f"did you mean '{near[0]}'? " if near else ""
-        installed = ", ".join(sorted(eps)) or "none"
-        raise StrategyNotFoundError(f"unknown strategy '{name}'; {hint}installed: {installed}")
-    return eps[name]
+    return STRATEGIES.info(name)
 
 
 def load(name: str) -> Any:
-    """The class or factory registered as ``name`` (or named ``module:attr``)."""
-    if ":" in name and name not in _entry_points():
-        module, _, attr = name.partition(":")
-        try:
-            return getattr(importlib.import_module(module), attr)
-        except PLUGIN_ERRORS as exc:  # report any import failure (or exit) in one line
-            raise StrategyLoadError(f"cannot load strategy '{name}': {type(exc).__name__}: {exc}") from None
-    ep = _lookup(name)
-    try:
-        return ep.load()
-    except PLUGIN_ERRORS as exc:
-        raise StrategyLoadError(
-            f"strategy '{name}' (entry point {ep.value}) failed to load: {type(exc).__name__}: {exc}"
-        ) from None
+    """The strategy class or factory registered as ``name`` (or named ``module:attr``)."""
+    return STRATEGIES.load(name)
 
 
 def create(name: str, params: dict[str, Any] | None = None, options: dict[str, Any] | None = None) -> Any:

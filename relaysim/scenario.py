@@ -152,12 +152,32 @@ class LinkBudget(_Model):
     noise_figure_db: NonNegative = 3.0
 
 
+#: Channel options added with the propagation models, and their defaults (left out of a
+#: scenario's document when at them).
+PROPAGATION_DEFAULTS: dict[str, Any] = {
+    "model": "paper",
+    "model_params": {},
+    "earth": None,
+    "variability_time_s": 300.0,
+}
+
+
 class Channel(_Model):
+    #: The mean SNR's law: the paper's (``paper``) or a registered channel model
+    #: (``relaysim.channels``: ``p528``, or a plugin); relaysim/channel_models.py.
+    model: Annotated[str, Field(min_length=1, max_length=200)] = "paper"
+    #: The model's own parameters (its constructor's keyword arguments).
+    model_params: dict[str, Any] = {}
+    #: ``flat`` (the paper's) or ``sphere`` (great-circle ground range, the chord between the
+    #: heights, the 4/3-Earth radio horizon); None: the model's default (paper: flat).
+    earth: Literal["flat", "sphere"] | None = None
+    #: Correlation time of a tabulated model's slow time variability (docs/model.md).
+    variability_time_s: Seconds = 300.0
     snr_ref: Positive | None = None  # None: 7.84, or computed from link_budget when given
     link_budget: LinkBudget | None = None
     d_ref_m: Positive = 100_000.0
     path_loss_exponent: Positive = 2.0
-    range_m: Positive = 300_000.0
+    range_m: Positive | None = 300_000.0  # None: no range limit (a link carries what its SNR allows)
     k_factor_gs_db: KFactorDb = 12.0
     k_factor_air_db: KFactorDb = 15.0
     coherence_time_s: Seconds = 1.0
@@ -167,6 +187,16 @@ class Channel(_Model):
         if self.snr_ref is not None and self.link_budget is not None:
             raise ValueError("give either snr_ref or link_budget, not both")
         return self
+
+    @model_serializer(mode="wrap")
+    def _paper_defaults_left_out(self, handler: Any) -> dict[str, Any]:
+        # The propagation options at their defaults are left out of the document, so a scenario
+        # written before they existed keeps its hashes (one scenario name, one configuration).
+        out = handler(self)
+        for key, default in PROPAGATION_DEFAULTS.items():
+            if getattr(self, key) == default:
+                out.pop(key, None)
+        return out
 
     @property
     def resolved_snr_ref(self) -> float:

@@ -132,7 +132,7 @@ def test_the_batch_predictions_and_the_engine_kernel_agree_bitwise(alpha):
         h, d = m.predict(q, nodes, altitude_m=z)  # (7, 5, 4)
         dz2 = np.empty(4)
         dz2_at(z, m.node_altitudes_m, dz2)
-        np.testing.assert_array_equal(dz2, m.dz2_for(z))
+        np.testing.assert_array_equal(dz2, m.dz2_for(z)[:4])  # the geometry's first block (LinkGeo.DZ2)
         np.testing.assert_array_equal(dz2, (z - m.node_altitudes_m) * (z - m.node_altitudes_m))
         for k in range(len(q)):
             for t in range(len(nodes)):

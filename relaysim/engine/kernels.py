@@ -46,8 +46,8 @@ def receive(
     range_m: float,
 ) -> tuple[float, int]:
     """A CSI report reaches the relay: keep each node's report that got through, then choose
-    modes and rates from the reported CSI (mode -1, rate 0 beyond range). Returns (psi, number
-    of nodes that have never reported)."""
+    modes and rates from the reported CSI (mode -1, rate 0 beyond range or with no signal).
+    Returns (psi, number of nodes that have never reported)."""
     n = csi.shape[0]
     psi = 0.0
     missing = 0
@@ -61,7 +61,7 @@ def receive(
         if math.isnan(links[LinkField.csi_time_s, i]):
             missing += 1
             m = -1
-        elif links[LinkRow.D_REP, i] <= range_m:
+        elif links[LinkRow.D_REP, i] <= range_m and links[LinkField.csi, i] > 0.0:
             m = mode_of(links[LinkField.csi, i], table)
         else:
             m = -1
@@ -240,7 +240,7 @@ def record_energy(veh: np.ndarray, row: np.ndarray, at: int) -> None:
 @kernel
 def account(t_s: float, links: np.ndarray, table: np.ndarray, range_m: float) -> float:
     """One period's bookkeeping: the rates actually carried (the planned mode works if the true
-    SNR reaches its lower bound and the link is within range), added to the per-link sums, and
+    SNR is above 0, reaches its lower bound and the link is within range), added to the per-link sums, and
     the age of every report at ``t_s``. Returns the achieved throughput."""
     psi = 0.0
     for i in range(links.shape[1]):
@@ -249,6 +249,7 @@ def account(t_s: float, links: np.ndarray, table: np.ndarray, range_m: float) ->
         if (
             m >= 0
             and links[LinkRow.D_TRUE, i] <= range_m
+            and links[LinkRow.H_TRUE, i] > 0.0
             and links[LinkRow.H_TRUE, i] >= table[RateRow.LOWER, m]
         ):
             r = table[RateRow.RATE, m]

@@ -15,6 +15,7 @@ import numpy as np
 import simpy
 
 from relaysim import __version__, energy, identity, registry
+from relaysim.channel_models import build_channel
 from relaysim.compiled import bind
 from relaysim.energy import EnergyModel
 from relaysim.engine import processes as P
@@ -25,7 +26,6 @@ from relaysim.engine.world import (
     BLOCK_PERIODS,
     STREAM_STRATEGY,
     World,
-    build_channel,
     build_paths,
     energy_constants,
     stream,

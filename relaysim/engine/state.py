@@ -55,8 +55,8 @@ FIELDS = (
     ("max_turn_rad", f8),  # per period; inf: no limit
     ("step_m", f8),  # distance flown per period
     ("range_m", f8),  # range limit D
-    ("dz2", _v),  # squared altitude difference of each link
-    ("chan", _v),  # channel parameters [snr_ref, d_ref_m, alpha, range_m]
+    ("dz2", _v),  # the links' geometry for the relay's altitude (LinkGeo blocks: dz^2 first)
+    ("chan", _v),  # channel parameters (ChannelParam slots, then a tabulated model's table)
     ("table", _m),  # rate table: row 0 lower bounds, row 1 rates
     ("energy_on", b1),  # the energy model flies the relay (else: constant speed and altitude)
     ("contract", i8),  # the decision kernel's contract code (relaysim.contract): decide, decide_x or decide_p
@@ -200,7 +200,7 @@ def _new_state(
     st.block_start, st.csi_first = 0, 0
     st.node_block, st.fade_block = b(node_block), b(fade_block)
     st.gain_block, st.recv_block = b(gain_block), b(recv_block)
-    st.planned, st.missing, st.true_tick = 0.0, dz2.shape[0], -1
+    st.planned, st.missing, st.true_tick = 0.0, node_alt.shape[0], -1
     st.measured = 0
     st.meas_tick, st.meas_csi, st.meas_d, st.meas_xy, st.meas_recv = (
         b(meas_tick), b(meas_csi), b(meas_d), b(meas_xy), b(meas_recv),
@@ -249,7 +249,7 @@ def new_state(
     :class:`~relaysim.layout.FloatConst` order; ``measured`` =
     buffers (tick, csi, distance, position, received) for reports awaiting a delayed delivery.
     The block is empty until :func:`set_block`."""
-    n = dz2.shape[0]
+    n = node_alt.shape[0]
     owned = dict(
         ints=ints, floats=floats, dz2=dz2, chan=chan, table=table, relay=relay, links=links,
         node_rep=node_rep, meas_tick=measured.tick, meas_csi=measured.csi, meas_d=measured.distance,

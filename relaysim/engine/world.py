@@ -15,7 +15,8 @@ from typing import TYPE_CHECKING, NamedTuple
 import numpy as np
 
 from relaysim import energy, mobility
-from relaysim.channel import ChannelModel, FadingStream, link_csi
+from relaysim.channel import FadingStream, SlowVariability, link_csi
+from relaysim.channel_models import build_channel
 from relaysim.contract import CONTRACTS, CONTROLS, PACKED, STEER
 from relaysim.engine.decision import held
 from relaysim.engine.state import new_state, set_block, set_wind, set_wind_block
@@ -45,6 +46,7 @@ if TYPE_CHECKING:
 STREAM_FADING, STREAM_CSI_ERROR, STREAM_CSI_LOSS, STREAM_STRATEGY = 1, 2, 3, 4
 #: The wind's gusts and the error of the relay's wind estimate (drawn only in wind).
 STREAM_WIND, STREAM_WIND_ESTIMATE = 5, 6
+STREAM_SLOW_VARIABILITY = 7
 
 BLOCK_PERIODS = 16384
 
@@ -68,19 +70,6 @@ def build_paths(scenario: Scenario) -> list:
         if p.drift_mps is not None:  # the whole shape translating (docs/model.md, "Mobility")
             paths[-1] = mobility.Drifting(paths[-1], p.drift_mps)
     return paths
-
-
-def build_channel(scenario: Scenario) -> ChannelModel:
-    alts = [scenario.ground_station.altitude_m] + [u.altitude_m for u in scenario.mission_uavs]
-    c = scenario.channel
-    return ChannelModel(
-        snr_ref=c.resolved_snr_ref,
-        d_ref_m=c.d_ref_m,
-        path_loss_exponent=c.path_loss_exponent,
-        range_m=c.range_m,
-        relay_altitude_m=scenario.relay.altitude_m,
-        node_altitudes_m=np.array(alts, dtype=np.float64),
-    )
 
 
 def energy_constants(s: Scenario) -> np.ndarray:
@@ -109,7 +98,7 @@ class Block(NamedTuple):
     periods: int
     csi_first: int  # index of its first CSI instant
     node_xy: np.ndarray  # (periods, n+1, 2)
-    fade: np.ndarray  # (periods, n+1) |g|^2
+    fade: np.ndarray  # (periods, n+1) |g|^2, then (n+1) slow-variability quantiles when on
     gain: np.ndarray  # (CSI instants, n+1) CSI estimation error factor
     received: np.ndarray  # (CSI instants, n+1) report got through
     # In wind (relaysim.wind.Samples): gust and estimate-error samples from index *_first.
@@ -155,6 +144,14 @@ class World:
         rho = 0.0 if coherence == 0 else math.exp(-s.control_period_s / coherence)
         kdb = [s.channel.k_factor_gs_db] + [s.channel.k_factor_air_db] * (n - 1)
         self.fading = [FadingStream(stream(s.seed, STREAM_FADING, i), kdb[i], rho) for i in range(n)]
+        #: A tabulated model's slow time variability (relaysim.channel.SlowVariability), if it has one.
+        self.slow: list[SlowVariability] = []
+        table = self.channel.table
+        if table is not None and table.p.size > 1:
+            tv = s.channel.variability_time_s
+            rho_slow = 0.0 if tv == 0 else math.exp(-s.control_period_s / tv)
+            slow = [stream(s.seed, STREAM_SLOW_VARIABILITY, i) for i in range(n)]
+            self.slow = [SlowVariability(rng, rho_slow) for rng in slow]
         # CSI estimation error and loss: one stream per link, drawn per block of CSI instants.
         self.err_db, self.loss_p = s.csi.error_db, s.csi.loss_probability
         self.err_rngs = [stream(s.seed, STREAM_CSI_ERROR, i) for i in range(n)] if self.err_db > 0 else None
@@ -237,7 +234,7 @@ class World:
                 np.float64,
                 MAX_TURN=math.inf if turn is None else turn * self.dt_s,
                 STEP_M=s.relay.speed_mps * self.dt_s,
-                RANGE_M=s.channel.range_m,
+                RANGE_M=self.channel.range_m,
             ),
             dz2=self.dz2,
             chan=self.channel.params,
@@ -301,7 +298,8 @@ class World:
         runs (numpy and the fading kernel release the GIL), with the same results."""
         t = (k0 + np.arange(periods)) * self.dt_us / 1e6  # as the engine computes times
         node_xy = np.ascontiguousarray(np.stack([p.positions(t) for p in self.paths], axis=1))
-        fade = np.ascontiguousarray(np.stack([f.next_block(periods) for f in self.fading], axis=1))
+        randomness = [*self.fading, *self.slow]  # fast fading, then a tabulated model's slow variability
+        fade = np.ascontiguousarray(np.stack([f.next_block(periods) for f in randomness], axis=1))
         # CSI instants i (at i * csi_period) within [k0, k0 + periods) control periods.
         p_us = self.csi_period_us
         first = -(-k0 * self.dt_us // p_us)
