@@ -89,6 +89,19 @@ def horizon_m(h: float) -> float:
     return a_e * math.acos(a_e / (a_e + max(h, 0.0)))
 
 
+def elevation_deg(ground_m, h_from_m, h_to_m, sphere: bool = True):
+    """Elevation angle (degrees) at which a terminal at height ``h_from_m`` sees one at
+    ``h_to_m`` a ground distance ``ground_m`` away: on the 4/3 Earth (the apparent angle, with the
+    standard atmosphere's refraction), or on a flat one (``sphere=False``)."""
+    s = np.asarray(ground_m, dtype=np.float64)
+    if not sphere:
+        return np.degrees(np.arctan2(np.asarray(h_to_m) - np.asarray(h_from_m), s))
+    a_e = EFFECTIVE_EARTH_K * EARTH_RADIUS_M
+    theta = s / a_e
+    r_to = a_e + np.asarray(h_to_m, dtype=np.float64)
+    return np.degrees(np.arctan2(r_to * np.cos(theta) - (a_e + np.asarray(h_from_m)), r_to * np.sin(theta)))
+
+
 @kernel
 def dz2_at(z: float, node_alt: np.ndarray, out: np.ndarray) -> None:
     """The links' geometry for a relay at altitude ``z`` into ``out`` (LinkGeo blocks): the
