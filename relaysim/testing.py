@@ -211,7 +211,7 @@ def observations_for(scenario: Scenario, count: int, seed: int = 0) -> list[Obse
         angle = rng.uniform(-math.pi, math.pi)
         heading = np.array([math.cos(angle), math.sin(angle)])
         csi = world.channel.mean_csi(relay, xy) * rng.exponential(1.0, n)
-        rates = table.rate(csi) * (world.channel.distances(relay, xy) <= world.channel.range_m)
+        rates = table.rate(csi) * ((world.channel.distances(relay, xy) <= world.channel.range_m) & (csi > 0))
         csi_time = t - rng.uniform(0, 1, n) * (k % 3)
         prev = math.nan if k == 0 else float(rates.sum() + rng.integers(-2, 3))
         links = np.full((N_LINK_FIELDS, n), np.nan)

@@ -189,8 +189,10 @@ def _minimum(a, b):
 
 @kernel
 def _rate(h, d, k, i, range_m, table, rates_bps):
-    """Link i's rate at candidate k: its mode's, times 0 beyond the range limit."""
-    return rates_bps[mode_of(h[k, 0, i], table)] * (1.0 if d[k, 0, i] <= range_m else 0.0)
+    """Link i's rate at candidate k: its mode's, times 0 beyond the range limit or with no
+    signal (beyond a round Earth's horizon)."""
+    carries = d[k, 0, i] <= range_m and h[k, 0, i] > 0.0
+    return rates_bps[mode_of(h[k, 0, i], table)] * (1.0 if carries else 0.0)
 
 
 @kernel

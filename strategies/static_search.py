@@ -60,7 +60,7 @@ def time_average(
     channel ``model`` (its range limit D included) and the rate ``table``, the relay at
     ``altitude_m``: shape (m,)."""
     h, d = model.predict(q, node_xy, altitude_m)  # (m, T, n+1)
-    rates = table.rate(h) * (d <= model.range_m)
+    rates = table.rate(h) * ((d <= model.range_m) & (h > 0))  # a link carries within D, with a signal
     return metric(rates, objective).mean(axis=1)
 
 

@@ -43,13 +43,13 @@ def _cell(x, y, step):
 @kernel
 def _score(q, args, scratch, require_range, range_m, f):
     """The objective at the candidates ``q`` into ``f``; with ``require_range``, -inf where a
-    node is beyond the range limit."""
+    node is beyond the range limit (or has no signal: beyond a round Earth's horizon)."""
     objective_values(q, args, scratch, f)
-    d = scratch[1]
+    h, d = scratch[0], scratch[1]
     if require_range:
         for k in range(q.shape[0]):
             for i in range(d.shape[2]):
-                if not d[k, 0, i] <= range_m:
+                if not (d[k, 0, i] <= range_m and h[k, 0, i] > 0.0):
                     f[k] = -math.inf
                     break
 
