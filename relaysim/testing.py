@@ -476,3 +476,84 @@ def _short_run(factory, params, s: Scenario, problems: list[str]) -> None:
                 f"{fused.throughput_bps.mean():.6g} in fused mode (first recorded difference at "
                 f"control period {tick}); make decide() call the fused kernel (see KernelStrategy)"
             )
+
+
+def check_channel_model(factory, params: Mapping[str, Any] | None = None) -> None:
+    """The conformance check of a tabulated channel model (relaysim/channel_models.py): the
+    attributes the table builder reads, ``loss_db`` on the kit's heights (its shape, numbers or
+    +inf, never NaN, and never less loss at a higher time percentage), an ``identity()`` that is
+    JSON and the same for the same parameters, and a short run of the kit's scenario under the
+    model in both modes (a compiled strategy), which must give identical traces and carry
+    something. Raises ``AssertionError`` listing every problem found."""
+    import json
+
+    from relaysim.channel_models import TabulatedModel
+    from relaysim.engine.run import simulate
+
+    params = dict(params or {})
+    problems: list[str] = []
+    model = factory(**params)
+    p = np.asarray(getattr(model, "percentages", ()), dtype=np.float64)
+    if p.ndim != 1 or p.size == 0 or np.any(np.diff(p) <= 0) or p[0] <= 0 or p[-1] >= 100:
+        problems.append(
+            f"percentages must ascend within (0, 100), got {getattr(model, 'percentages', None)!r}"
+        )
+    step, top = getattr(model, "step_m", None), getattr(model, "max_distance_m", None)
+    if not (isinstance(step, int | float) and isinstance(top, int | float) and 0 < step < top):
+        problems.append(f"want numbers 0 < step_m < max_distance_m, got {step!r} and {top!r}")
+    if getattr(model, "earth", "sphere") not in ("flat", "sphere"):
+        problems.append(f"earth must be 'flat' or 'sphere', got {model.earth!r}")
+    if not callable(getattr(model, "loss_db", None)):
+        problems.append("no loss_db() method")
+    if problems:
+        raise AssertionError(
+            f"{factory!r} breaks the channel-model contract:\n  - " + "\n  - ".join(problems)
+        )
+    d_km = np.linspace(0.0, top / 1000.0, 41)
+    for h_1, h_2 in ((0.0, 20_000.0), (5_000.0, 20_000.0)):
+        loss = np.asarray(model.loss_db(d_km, h_1, h_2, 2400.0, p), dtype=np.float64)
+        if loss.shape != (d_km.size, p.size):
+            problems.append(
+                f"loss_db returned shape {loss.shape} for heights {h_1:g}/{h_2:g} m, "
+                f"want {(d_km.size, p.size)}"
+            )
+            continue
+        if np.isnan(loss).any() or np.isneginf(loss).any():
+            problems.append(f"loss_db returned NaN or -inf for heights {h_1:g}/{h_2:g} m")
+        elif p.size > 1 and np.any(np.diff(loss, axis=1) < 0):
+            problems.append(
+                "loss_db must not fall as the time percentage rises "
+                "(it is the loss not exceeded for p % of the time)"
+            )
+    identity = getattr(model, "identity", None) or (lambda: TabulatedModel.identity(model))
+    try:
+        if json.dumps(identity(), sort_keys=True) != json.dumps(factory(**params).identity(), sort_keys=True):
+            problems.append("identity() differs between two instances with the same parameters")
+    except (TypeError, ValueError) as exc:
+        problems.append(f"identity() must be JSON (numbers, strings, lists, dicts): {exc}")
+    if not problems:
+        target = f"{factory.__module__}:{factory.__qualname__}"
+        traces = {}
+        with tempfile.TemporaryDirectory() as out:
+            for mode in ("event", "fused"):
+                doc = copy.deepcopy(CHECK_SCENARIO)
+                doc["channel"] = {**doc.get("channel", {}), "model": target, "model_params": params,
+                                  "range_m": None}  # fmt: skip
+                doc.update(mode=mode, name=f"channel-check-{mode}")
+                try:
+                    simulate(scenario_from_dict(doc), strategy="capf", out_dir=out)
+                except RelaysimError as exc:
+                    problems.append(f"a short run in {mode} mode failed: {exc}")
+                    break
+                trace = load_results(out, tables=("trace",)).trace
+                traces[mode] = trace[trace.scenario == f"channel-check-{mode}"].drop(columns=["scenario"])
+        if len(traces) == 2:
+            event, fused = (t.sort_values("tick").reset_index(drop=True) for t in traces.values())
+            if not event.equals(fused):
+                problems.append("event and fused mode give different traces under the model")
+            if not event.throughput_bps.sum() > 0:
+                problems.append("nothing was carried in a short run of the kit's scenario under the model")
+    if problems:
+        raise AssertionError(
+            f"{factory!r} breaks the channel-model contract:\n  - " + "\n  - ".join(problems)
+        )
