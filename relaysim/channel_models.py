@@ -95,6 +95,15 @@ class TabulatedModel:
                 "params": {k: v for k, v in sorted(vars(self).items()) if not k.startswith("_")}}  # fmt: skip
 
 
+class Paper:
+    """The paper's law: ``snr_ref (d_ref / d)^alpha`` in the 3-D distance, compiled in
+    :mod:`relaysim.channel` (not tabulated). Registered as ``paper`` so that it is listed with the
+    others; a scenario naming it gets the law itself."""
+
+    name: ClassVar[str] = "paper"
+    earth: ClassVar[str] = "flat"
+
+
 def free_space_loss_db(d_m: float, f_hz: float) -> float:
     """Free-space basic transmission loss (dB) at distance ``d_m`` and frequency ``f_hz``."""
     return 20.0 * math.log10(4.0 * math.pi * d_m * f_hz / SPEED_OF_LIGHT_MPS)
@@ -128,6 +137,8 @@ def create(s: Scenario) -> TabulatedModel | None:
     except PLUGIN_ERRORS as exc:
         why = f"{type(exc).__name__}: {exc}"
         raise ScenarioError(f"channel model '{c.model}' failed to build: {why}") from None
+    if isinstance(model, Paper):
+        return None
     if not callable(getattr(model, "loss_db", None)):
         raise ScenarioError(f"channel model '{c.model}' has no loss_db() method")
     return model
