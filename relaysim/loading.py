@@ -49,7 +49,8 @@ def load_scenario(
         apply_override(raw, item)
     set_values(raw, values or {})
     check_strategy_names(raw, str(path), imports)
-    return scenario_from_dict(raw, source=str(path))
+    given = [item.partition("=")[0].strip() for item in overrides] + [str(k) for k in (values or {})]
+    return scenario_from_dict(raw, source=str(path), overridden=given)
 
 
 def check_strategy_names(raw: dict[str, Any], source: str, imports: typing.Collection[str] = ()) -> None:
@@ -383,8 +384,12 @@ def set_value(raw: dict[str, Any], key: str, value: Any) -> None:
             raise ScenarioError(f"--set {key}: cannot descend into a value at '{part}'")
 
 
-def scenario_from_dict(raw: dict[str, Any], source: str = "<scenario>") -> Scenario:
-    """Validate a raw scenario document (through JSON: see ``relaysim.scenario._Model``)."""
+def scenario_from_dict(
+    raw: dict[str, Any], source: str = "<scenario>", overridden: typing.Collection[str] = ()
+) -> Scenario:
+    """Validate a raw scenario document (through JSON: see ``relaysim.scenario._Model``). An
+    error inside a key path of ``overridden`` (``--set`` keys) is reported as that override's,
+    not ``source``'s."""
     try:
         text = json.dumps(raw, allow_nan=True)
     except (TypeError, ValueError) as exc:
@@ -392,7 +397,7 @@ def scenario_from_dict(raw: dict[str, Any], source: str = "<scenario>") -> Scena
     try:
         return Scenario.model_validate_json(text)
     except ValidationError as exc:
-        raise ScenarioError(_first_error(exc, source)) from None
+        raise ScenarioError(_first_error(exc, source, overridden)) from None
 
 
 def _branch(err: Any) -> str | None:
@@ -410,7 +415,7 @@ def _branch(err: Any) -> str | None:
 _MISFIT = {"extra_forbidden", "model_type", "model_attributes_type", "dict_type"}
 
 
-def _first_error(exc: ValidationError, source: str) -> str:
+def _first_error(exc: ValidationError, source: str, overridden: typing.Collection[str] = ()) -> str:
     errors = exc.errors(include_url=False)
     # A union of models reports errors per member: take a member the input is shaped like (no
     # unknown key, not a wrong kind of value), so a wrong value is not reported as an unknown
@@ -444,6 +449,11 @@ def _first_error(exc: ValidationError, source: str) -> str:
         if "input" in err and not isinstance(err["input"], (dict, list)):
             msg += f" (got {err['input']!r})"
     more = f" (and {len(errors) - 1} more problems)" if len(errors) > 1 else ""
+    dotted = where.replace("[", ".").replace("]", "")
+    for key in overridden:  # the bad value came from --set: say so
+        if dotted == key or dotted.startswith(key + "."):
+            inside = "" if dotted == key else f"{where}: "
+            return f"--set {key}: {inside}{msg}{more}"
     return f"{source}: {where}: {msg}{more}" if where else f"{source}: {msg}{more}"
 
 

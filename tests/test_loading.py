@@ -116,3 +116,19 @@ def test_a_nul_byte_in_extends_is_one_line(tmp_path):
     path.write_text('extends: "a\\0b"\nname: x\n')
     with pytest.raises(ScenarioError, match="extends must be a file name"):
         load_scenario(path)
+
+
+def test_a_bad_set_value_is_blamed_on_the_set_not_the_file(tmp_path):
+    paper = find_scenario("paper-s2")
+    with pytest.raises(ScenarioError) as err:
+        load_scenario(paper, ["channel.range_m=-1"])
+    assert str(err.value) == "--set channel.range_m: Input should be greater than 0 (got -1)"
+    with pytest.raises(ScenarioError, match=r"^--set channel: channel\.earth: Input should be 'flat'"):
+        load_scenario(paper, ["channel={earth: round}"])
+    with pytest.raises(ScenarioError, match=r"^--set mission_uavs\.0\.path\.speed_mps: "):
+        load_scenario(paper, ["mission_uavs.0.path.speed_mps=-3"])
+    # A bad value the file itself holds is still the file's, whatever else --set changed.
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(f"extends: {paper}\nchannel: {{range_m: -5}}\n")
+    with pytest.raises(ScenarioError, match=rf"^{bad}: channel\.range_m: "):
+        load_scenario(bad, ["seed=3"])
