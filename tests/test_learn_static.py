@@ -346,3 +346,14 @@ def test_the_centre_held_starts_at_the_relays_start():
     strategy.reset(make_context(s))
     assert (strategy.params[Param.CX], strategy.params[Param.CY]) == (150000.0, 0.0)
     assert strategy.replan_every_periods == 6000  # 300 s of 0.05 s periods
+
+
+def test_a_configuration_the_scenario_cannot_take_is_one_line_naming_the_fix(tmp_path):
+    from relaysim.errors import StrategyLoadError
+
+    strategy = LearnStatic(replan_every_s=900_000.0, sample_every_s=0.01)  # 9e7 staged samples
+    with pytest.raises(StrategyLoadError) as err:
+        run(strategy, scenario(), tmp_path)
+    text = str(err.value)
+    assert text.startswith("strategy 'learn-static' cannot run this scenario: ")
+    assert "sample less often" in text and "control period" not in text

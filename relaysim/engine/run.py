@@ -247,6 +247,8 @@ def simulate_with(
     try:
         try:
             strat.reset(ctx)
+        except ValueError as exc:  # a configuration this scenario cannot take: say what, not where
+            raise StrategyLoadError(f"strategy '{name}' cannot run this scenario: {exc}") from exc
         except PLUGIN_ERRORS as exc:
             raise StrategyRuntimeError(name, 0, f"reset() raised {type(exc).__name__}: {exc}") from exc
         mode, reason = choose_mode(s, strat, name)
