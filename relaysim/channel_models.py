@@ -96,9 +96,10 @@ class TabulatedModel:
 
 
 class Paper:
-    """The paper's law: ``snr_ref (d_ref / d)^alpha`` in the 3-D distance, compiled in
-    :mod:`relaysim.channel` (not tabulated). Registered as ``paper`` so that it is listed with the
-    others; a scenario naming it gets the law itself."""
+    """The paper's law (the default): mean SNR snr_ref (d_ref / d)^alpha in the 3-D distance.
+
+    Compiled in :mod:`relaysim.channel`, not tabulated; registered as ``paper`` so that it is
+    listed with the others, and a scenario naming it gets the law itself."""
 
     name: ClassVar[str] = "paper"
     earth: ClassVar[str] = "flat"

@@ -593,14 +593,25 @@ def strategies():
     """List every installed strategy: built-in and third-party alike."""
     from relaysim import registry
 
-    t = Table(title="strategies (entry-point group relaysim.strategies)", show_lines=True)
+    _plugin_table(registry.STRATEGIES, "strategies")
+
+
+@cli.command()
+def channels():
+    """List every installed channel model (``channel.model``): built-in and third-party alike."""
+    from relaysim import registry
+
+    _plugin_table(registry.CHANNELS, "channel models")
+
+
+def _plugin_table(group, title: str) -> None:
+    t = Table(title=f"{title} (entry-point group {group.group})", show_lines=True)
     t.add_column("name", no_wrap=True)
     t.add_column("what it is, and where it comes from", overflow="fold")
-    for name in registry.available():
-        where = registry.info(name)
+    for name in group.available():
+        where = group.info(name)
         t.add_row(
-            name,
-            f"{registry.describe(name)}\n[dim]{where.distribution} {where.version} · {where.target}[/dim]",
+            name, f"{group.describe(name)}\n[dim]{where.distribution} {where.version} · {where.target}[/dim]"
         )
     out.print(t)
 
@@ -694,6 +705,11 @@ def strategies():
     help="Also time fused capf on paper-s2 with wind off, a constant wind, and that with gusts.",
 )
 @click.option(
+    "--propagation",
+    is_flag=True,
+    help="Also time fused capf on paper-s2 under the paper's law, on a round Earth, and under P.528.",
+)
+@click.option(
     "--reference/--no-reference",
     default=True,
     show_default=True,
@@ -715,6 +731,7 @@ def bench(
     gym_steps,
     energy,
     wind,
+    propagation,
     reference,
 ):
     """Time the control loop: ns per control period, event and fused mode, the floor, and fused
@@ -783,6 +800,8 @@ def bench(
         _bench_energy(10 * periods, repeat, every)
     if wind:
         _bench_wind(10 * periods, repeat, every)
+    if propagation:
+        _bench_propagation(10 * periods, repeat, every)
     if full:
         _bench_full(scenario, tuple(name for name, _, fused, _ in rows if fused is not None), repeat)
     if startup:
@@ -927,23 +946,48 @@ def _bench_energy(periods: int, repeat: int, every: int) -> None:
 def _bench_wind(periods: int, repeat: int, every: int) -> None:
     """The cost of wind: fused capf on paper-s2 with wind off, a constant wind and a constant
     wind with gusts (relaysim.bench.WIND_CASES), alternating; medians and the ratios to off."""
-    from relaysim.bench import WIND_CASES, time_wind
+    from relaysim.bench import WIND_CASES
+
+    _bench_cases(
+        "wind", WIND_CASES, periods, repeat, every,
+        ratios=(("constant / off", "constant wind"), ("gusts / off", "constant wind + gusts")),
+        caption="gusts / off: target <= 1.15x (issue 17); ratios from this one run",
+    )  # fmt: skip
+
+
+def _bench_propagation(periods: int, repeat: int, every: int) -> None:
+    """The cost of the propagation models: fused capf on paper-s2 under the paper's law, on a
+    round Earth, and under P.528's table (relaysim.bench.PROPAGATION_CASES)."""
+    from relaysim.bench import PROPAGATION_CASES
+
+    _bench_cases(
+        "propagation", PROPAGATION_CASES, periods, repeat, every,
+        ratios=(("round Earth / paper", "paper, round Earth"), ("p528 / paper", "p528")),
+        caption="p528 / paper: target <= 1.2x (issue 19); ratios from this one run",
+    )  # fmt: skip
+
+
+def _bench_cases(title: str, cases, periods: int, repeat: int, every: int, ratios, caption: str) -> None:
+    """Fused capf on paper-s2 in each of ``cases``, alternating; medians and ``ratios`` ((label,
+    case) pairs) to the first case."""
+    from relaysim.bench import time_cases
 
     scenario = "paper-s2"
     rounds = max(repeat, 5)
-    with Progress(TextColumn("wind"), BarColumn(), MofNCompleteColumn(), console=err, transient=True) as bar:
+    with Progress(TextColumn(title), BarColumn(), MofNCompleteColumn(), console=err, transient=True) as bar:
         task = bar.add_task("", total=rounds)
-        ns = time_wind(scenario, periods, rounds, every, lambda: bar.advance(task))
+        ns = time_cases(scenario, cases, periods, rounds, every, lambda: bar.advance(task))
     med = {k: statistics.median(v) for k, v in ns.items()}
-    t = Table(title=f"wind: capf fused on {scenario}, {periods:,} periods, median of {rounds}, alternating")
-    t.caption = "gusts / off: target <= 1.15x (issue 17); ratios from this one run"
+    heading = f"{title}: capf fused on {scenario}, {periods:,} periods, median of {rounds}, alternating"
+    t = Table(title=heading)
+    t.caption = caption
     t.add_column("")
     t.add_column("fused ns", justify="right")
-    for label, _ in WIND_CASES:
+    for label, _ in cases:
         t.add_row(label, f"{med[label]:,.0f}")
-    off = med["wind off"]
-    t.add_row("constant / off", f"{med['constant wind'] / off:.2f}x")
-    t.add_row("gusts / off", f"{med['constant wind + gusts'] / off:.2f}x")
+    first = med[cases[0][0]]
+    for label, case in ratios:
+        t.add_row(label, f"{med[case] / first:.2f}x")
     Console(width=max(out.width, 100)).print(t)
 
 

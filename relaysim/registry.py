@@ -95,6 +95,15 @@ class Plugins:
                 f"{self.kind} '{name}' (entry point {ep.value}) failed to load: {type(exc).__name__}: {exc}"
             ) from None
 
+    def describe(self, name: str) -> str:
+        """First line of the plugin's docstring, or why it could not be loaded."""
+        try:
+            obj = self.load(name)
+        except self.broken as exc:
+            return f"(failed to load: {exc})"
+        doc = (obj.__doc__ or "").strip().splitlines()
+        return doc[0] if doc else ""
+
 
 STRATEGIES = Plugins(GROUP, "strategy", StrategyNotFoundError, StrategyLoadError)
 CHANNELS = Plugins(CHANNEL_GROUP, "channel model", ScenarioError, ScenarioError)
@@ -156,9 +165,4 @@ def refuse_code_params(name: str, factory, params: dict[str, Any] | None) -> Non
 
 def describe(name: str) -> str:
     """First line of the strategy's docstring, or why it could not be loaded."""
-    try:
-        obj = load(name)
-    except StrategyLoadError as exc:
-        return f"(failed to load: {exc})"
-    doc = (obj.__doc__ or "").strip().splitlines()
-    return doc[0] if doc else ""
+    return STRATEGIES.describe(name)

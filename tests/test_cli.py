@@ -66,6 +66,13 @@ def test_strategies_lists_builtins():
         assert name in result.output
 
 
+def test_channels_lists_the_channel_models():
+    result = CliRunner().invoke(cli, ["channels"])
+    assert result.exit_code == 0
+    assert "relaysim.channels" in result.output
+    assert "paper" in result.output and "relaysim.channel_models:Paper" in result.output
+
+
 def test_schema_is_json_schema():
     doc = json.loads(CliRunner().invoke(cli, ["schema"]).output)
     assert doc["title"] == "Scenario" and "relay" in doc["properties"]
