@@ -145,19 +145,35 @@ WIND_CASES = (
 )
 
 
-def time_wind(scenario: str, periods: int, rounds: int, every: int, progress=None) -> dict[str, list[float]]:
+#: The propagation models' costs (issue 19): the paper's law, its round Earth, and P.528's
+#: table (its slow variability on, no range limit).
+PROPAGATION_CASES = (
+    ("paper", ()),
+    ("paper, round Earth", ("channel.earth=sphere",)),
+    ("p528", ("channel.model=p528", "channel.range_m=null")),
+)
+
+
+def time_cases(
+    scenario: str, cases, periods: int, rounds: int, every: int, progress=None
+) -> dict[str, list[float]]:
     """Nanoseconds per period of fused capf (whole runs, as :func:`time_runs`) in each of
-    :data:`WIND_CASES`, ``rounds`` times each, alternating (off, constant, gusts, off, ...) so
-    that the machine's drift falls on all three alike."""
-    out: dict[str, list[float]] = {label: [] for label, _ in WIND_CASES}
+    ``cases`` ((label, overrides) pairs), ``rounds`` times each, alternating (first, second, ...,
+    first, ...) so that the machine's drift falls on all of them alike."""
+    out: dict[str, list[float]] = {label: [] for label, _ in cases}
     for _ in range(rounds):
-        for label, overrides in WIND_CASES:
+        for label, overrides in cases:
             out[label] += time_runs(
                 scenario, "capf", "fused", periods, 1, every, None, overrides
             ).ns_per_period
         if progress is not None:
             progress()
     return out
+
+
+def time_wind(scenario: str, periods: int, rounds: int, every: int, progress=None) -> dict[str, list[float]]:
+    """:func:`time_cases` over :data:`WIND_CASES`."""
+    return time_cases(scenario, WIND_CASES, periods, rounds, every, progress)
 
 
 _CHILD = """
