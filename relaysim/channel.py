@@ -121,28 +121,22 @@ def dz2_at(z: float, node_alt: np.ndarray, out: np.ndarray) -> None:
 
 
 @kernel
-def table_snr_db(s: float, u: float, i: int, chan: np.ndarray) -> tuple[float, float]:
-    """A tabulated model's SNR (dB) of link ``i`` at ground distance ``s`` (m) and normal
-    quantile ``u`` of the time percentage, and its slope in ``s`` (dB/m): linear in distance
-    and in the quantile between the table's points (clamped to its percentages). Beyond the
-    table's last distance: -inf (nothing gets through)."""
+def table_snr_db(s: float, at_p: float, i: int, chan: np.ndarray) -> tuple[float, float]:
+    """A tabulated model's SNR (dB) of link ``i`` at ground distance ``s`` (m) and fractional
+    position ``at_p`` among the table's time percentages (``j + b``: ``b`` of the way from the
+    j-th to the next, in their normal quantiles; :meth:`relaysim.channel_models.Table.position`),
+    and its slope in ``s`` (dB/m): linear in both between the table's points. Beyond the table's
+    last distance: -inf (nothing gets through)."""
     step, n_d, n_p = chan[ChannelParam.D_STEP], int(chan[ChannelParam.N_D]), int(chan[ChannelParam.N_P])
     x = s / step
     k = int(x)
     if k >= n_d - 1:
         return -math.inf, 0.0
     a = x - k
-    u_at, at = int(chan[ChannelParam.U_AT]), int(chan[ChannelParam.TABLE_AT]) + (i * n_d + k) * n_p
-    j, b = 0, 0.0
+    at = int(chan[ChannelParam.TABLE_AT]) + (i * n_d + k) * n_p
     if n_p > 1:
-        if u <= chan[u_at]:
-            j, b = 0, 0.0
-        elif u >= chan[u_at + n_p - 1]:
-            j, b = n_p - 2, 1.0
-        else:
-            while chan[u_at + j + 1] < u:
-                j += 1
-            b = (u - chan[u_at + j]) / (chan[u_at + j + 1] - chan[u_at + j])
+        j = min(int(at_p), n_p - 2)
+        b = at_p - j
         lo = chan[at + j] + b * (chan[at + j + 1] - chan[at + j])
         hi = chan[at + n_p + j] + b * (chan[at + n_p + j + 1] - chan[at + n_p + j])
     else:
@@ -157,32 +151,44 @@ DB = math.log(10.0) / 10.0
 
 
 @kernel
+def is_paper_flat(chan: np.ndarray) -> bool:
+    """Whether ``chan`` is the paper's world (its law on a flat Earth): the batches then run
+    :func:`link_mean_snr`'s first branch for every link, without testing it each time."""
+    return chan[ChannelParam.MODEL] == PAPER and chan[ChannelParam.SPHERE] == 0.0
+
+
+@kernel
 def link_mean_snr(
-    dx: float, dy: float, i: int, u: float, geo: np.ndarray, chan: np.ndarray
+    dx: float, dy: float, i: int, at_p: float, geo: np.ndarray, chan: np.ndarray
 ) -> tuple[float, float]:
     """(mean SNR, 3-D distance) of link ``i`` with the node ``(dx, dy)`` from the relay, the
-    links' geometry ``geo`` (LinkGeo) and the slow variability's quantile ``u`` (0: the
-    median): the channel's one law. A flat Earth's distance is ``sqrt(dx^2 + dy^2 + dz^2)``; a
-    round one's is the chord between the two heights over the ground distance ``s =
-    sqrt(dx^2 + dy^2)`` (the plane's distances read as distances along the ground), and a link
-    beyond the two radio horizons has no signal (SNR 0)."""
+    links' geometry ``geo`` (LinkGeo) and, for a tabulated model, the position ``at_p`` among its
+    time percentages (the slow variability's; ``chan[ChannelParam.P_MEDIAN]``: the median): the
+    channel's one law. A flat Earth's distance is ``sqrt(dx^2 + dy^2 + dz^2)``; a round one's is
+    the chord between the two heights over the ground distance ``s = sqrt(dx^2 + dy^2)`` (the
+    plane's distances read as distances along the ground), and a link beyond the two radio
+    horizons has no signal (SNR 0)."""
     s2 = dx * dx + dy * dy
     if chan[ChannelParam.SPHERE] == 0.0:
         d = math.sqrt(s2 + geo[i])
-        s = 0.0
-        if chan[ChannelParam.MODEL] != PAPER:
-            s = math.sqrt(s2)
     else:
         n = geo.shape[0] // 3
-        s = math.sqrt(s2)
-        half = math.sin(s / (2.0 * EARTH_RADIUS_M))
-        d = math.sqrt(geo[i] + geo[LinkGeo.CHORD * n + i] * half * half)
         if s2 > geo[LinkGeo.HORIZON2 * n + i]:
-            return 0.0, d
+            return 0.0, math.sqrt(geo[i] + geo[LinkGeo.CHORD * n + i] * sin2_half(s2))
+        d = math.sqrt(geo[i] + geo[LinkGeo.CHORD * n + i] * sin2_half(s2))
     if chan[ChannelParam.MODEL] == PAPER:
         return mean_snr(d, chan[ChannelParam.SNR_REF], chan[ChannelParam.D_REF], chan[ChannelParam.ALPHA]), d
-    db, _ = table_snr_db(s, u, i, chan)
+    db, _ = table_snr_db(math.sqrt(s2), at_p, i, chan)
     return math.exp(db * DB), d
+
+
+@kernel
+def sin2_half(s2: float) -> float:
+    """``sin^2(s / 2R)`` from ``s^2``, by its series in ``x^2 = s^2 / 4R^2``: ``x^2 - x^4/3 + 2x^6/45
+    - x^8/315``; the next term, ``2x^10/14175``, is below 1e-14 of the sum within 600 km (x <
+    0.05), so no square root and no sine a link."""
+    x2 = s2 * (0.25 / (EARTH_RADIUS_M * EARTH_RADIUS_M))
+    return x2 * (1.0 - x2 * (1.0 / 3.0 - x2 * (2.0 / 45.0 - x2 * (1.0 / 315.0))))
 
 
 @kernel
@@ -191,19 +197,34 @@ def link_csi(
     relay_y: float,
     node_xy: np.ndarray,  # (n+1, 2)
     dz2: np.ndarray,  # LinkGeo blocks of (n+1,)
-    fade: np.ndarray,  # (n+1,) |g|^2, then (n+1,) the slow variability's quantiles when it is on
+    fade: np.ndarray,  # (n+1,) |g|^2, then (n+1,) the slow variability's table positions when on
     params: np.ndarray,  # ChannelParam slots
     h_out: np.ndarray,  # (n+1,) filled with CSI
     d_out: np.ndarray,  # (n+1,) filled with 3-D distance
 ) -> None:
     """True CSI and distance of every link at one instant: the links' time-only randomness
-    ``fade`` is their fast fading |g|^2 and, for a tabulated model with time variability, the
-    normal quantiles of its slow process after them (:class:`SlowVariability`)."""
+    ``fade`` is their fast fading |g|^2 and, for a tabulated model with time variability, its
+    slow process's positions among the table's percentages after them (:class:`SlowVariability`,
+    :meth:`relaysim.channel_models.Table.position`)."""
     n = node_xy.shape[0]
+    if is_paper_flat(params):  # NOTE: the paper's world, branch-free: LLVM vectorises this loop
+        snr_ref, d_ref, alpha = (
+            params[ChannelParam.SNR_REF],
+            params[ChannelParam.D_REF],
+            params[ChannelParam.ALPHA],
+        )
+        for i in range(n):
+            dx = node_xy[i, 0] - relay_x
+            dy = node_xy[i, 1] - relay_y
+            d = math.sqrt(dx * dx + dy * dy + dz2[i])
+            d_out[i] = d
+            h_out[i] = mean_snr(d, snr_ref, d_ref, alpha) * fade[i]
+        return
     slow = fade.shape[0] > n
+    median = params[ChannelParam.P_MEDIAN]
     for i in range(n):
-        u = fade[n + i] if slow else 0.0
-        h, d = link_mean_snr(node_xy[i, 0] - relay_x, node_xy[i, 1] - relay_y, i, u, dz2, params)
+        at_p = fade[n + i] if slow else median
+        h, d = link_mean_snr(node_xy[i, 0] - relay_x, node_xy[i, 1] - relay_y, i, at_p, dz2, params)
         d_out[i] = d
         h_out[i] = h * fade[i]
 
@@ -219,11 +240,26 @@ def mean_csi_grid(
 ) -> None:
     """Mean CSI and distance of every link for every relay position against every set of node
     positions: :func:`link_csi` without fading (and a tabulated model's median), over a batch."""
+    median = params[ChannelParam.P_MEDIAN]
+    paper_flat = is_paper_flat(params)
+    snr_ref, d_ref, alpha = (
+        params[ChannelParam.SNR_REF],
+        params[ChannelParam.D_REF],
+        params[ChannelParam.ALPHA],
+    )
     for k in range(q.shape[0]):
         x, y = q[k, 0], q[k, 1]
         for t in range(nodes.shape[0]):
+            if paper_flat:  # as link_csi: the paper's world, branch-free
+                for i in range(nodes.shape[1]):
+                    dx = nodes[t, i, 0] - x
+                    dy = nodes[t, i, 1] - y
+                    d = math.sqrt(dx * dx + dy * dy + dz2[i])
+                    d_out[k, t, i] = d
+                    h_out[k, t, i] = mean_snr(d, snr_ref, d_ref, alpha)
+                continue
             for i in range(nodes.shape[1]):
-                h, d = link_mean_snr(nodes[t, i, 0] - x, nodes[t, i, 1] - y, i, 0.0, dz2, params)
+                h, d = link_mean_snr(nodes[t, i, 0] - x, nodes[t, i, 1] - y, i, median, dz2, params)
                 d_out[k, t, i] = d
                 h_out[k, t, i] = h
 
@@ -258,7 +294,7 @@ def mean_csi_grad(
                 grad_out[k, i, 0] = c * rx
                 grad_out[k, i, 1] = c * ry
                 continue
-            h, d = link_mean_snr(-rx, -ry, i, 0.0, dz2, params)
+            h, d = link_mean_snr(-rx, -ry, i, params[ChannelParam.P_MEDIAN], dz2, params)
             h_out[k, i] = h
             s = math.sqrt(rx * rx + ry * ry)
             dh_ds = 0.0
@@ -271,7 +307,7 @@ def mean_csi_grad(
                     )
                     dh_ds = -alpha * h / d * dd_ds
                 else:
-                    _, slope = table_snr_db(s, 0.0, i, params)
+                    _, slope = table_snr_db(s, params[ChannelParam.P_MEDIAN], i, params)
                     dh_ds = h * DB * slope
             grad_out[k, i, 0] = dh_ds * rx / s if s > 0.0 else 0.0
             grad_out[k, i, 1] = dh_ds * ry / s if s > 0.0 else 0.0
@@ -396,18 +432,17 @@ class ChannelModel:
         """Packed parameters for :func:`link_csi` and the batches (slots: ChannelParam, then a
         tabulated model's quantiles and SNRs)."""
         t = self.table
-        extra = 0 if t is None else t.u.size + t.snr_db.size
+        extra = 0 if t is None else t.snr_db.size
         p = np.zeros(len(ChannelParam) + extra)
         p[ChannelParam.SNR_REF], p[ChannelParam.D_REF] = self.snr_ref, self.d_ref_m
         p[ChannelParam.ALPHA], p[ChannelParam.RANGE] = self.path_loss_exponent, self.range_m
         p[ChannelParam.MODEL] = PAPER if t is None else TABULATED
         p[ChannelParam.SPHERE] = 1.0 if self.sphere else 0.0
         if t is not None:
-            u_at = len(ChannelParam)
-            p[ChannelParam.D_STEP], p[ChannelParam.N_D], p[ChannelParam.N_P] = t.step_m, t.n_d, t.u.size
-            p[ChannelParam.U_AT], p[ChannelParam.TABLE_AT] = u_at, u_at + t.u.size
-            p[u_at : u_at + t.u.size] = t.u
-            p[u_at + t.u.size :] = t.snr_db.reshape(-1)
+            p[ChannelParam.D_STEP], p[ChannelParam.N_D], p[ChannelParam.N_P] = t.step_m, t.n_d, t.p.size
+            p[ChannelParam.P_MEDIAN] = t.position(np.zeros(1))[0]
+            p[ChannelParam.TABLE_AT] = len(ChannelParam)
+            p[len(ChannelParam) :] = t.snr_db.reshape(-1)
         return p
 
     def dz2_for(self, altitude_m: float | None = None) -> np.ndarray:

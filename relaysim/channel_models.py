@@ -60,7 +60,14 @@ class Table:
 
     @property
     def u(self) -> np.ndarray:
+        """The percentages' normal quantiles."""
         return np.array([NormalDist().inv_cdf(x / 100.0) for x in self.p])
+
+    def position(self, u: np.ndarray) -> np.ndarray:
+        """Where standard normals ``u`` fall among the percentages: ``j + b`` with ``b`` the
+        fraction of the way from the j-th quantile to the next (clamped to the first and last),
+        which the compiled lookup reads (:func:`relaysim.channel.table_snr_db`)."""
+        return np.interp(u, self.u, np.arange(self.p.size, dtype=np.float64))
 
 
 class TabulatedModel:

@@ -255,8 +255,8 @@ class ChannelParam(Layout):
     state's ``chan``; relaysim.channel): the mean SNR at the reference distance, that distance
     (m), the path-loss exponent, the range limit D (m; inf: none); the model (``PAPER`` or
     ``TABULATED``), the round Earth (1.0) or a flat one (0.0); a tabulated model's table: its
-    distance step (m), distances, time percentages, and where its percentages' normal quantiles
-    and its SNRs (dB) start in the array (after these slots)."""
+    distance step (m), distances, time percentages, the median's position among them, and where
+    its SNRs (dB) start in the array (after these slots)."""
 
     SNR_REF = auto()
     D_REF = auto()
@@ -267,7 +267,7 @@ class ChannelParam(Layout):
     D_STEP = auto()
     N_D = auto()
     N_P = auto()
-    U_AT = auto()
+    P_MEDIAN = auto()
     TABLE_AT = auto()
 
 

@@ -298,8 +298,11 @@ class World:
         runs (numpy and the fading kernel release the GIL), with the same results."""
         t = (k0 + np.arange(periods)) * self.dt_us / 1e6  # as the engine computes times
         node_xy = np.ascontiguousarray(np.stack([p.positions(t) for p in self.paths], axis=1))
-        randomness = [*self.fading, *self.slow]  # fast fading, then a tabulated model's slow variability
-        fade = np.ascontiguousarray(np.stack([f.next_block(periods) for f in randomness], axis=1))
+        fade = np.stack([f.next_block(periods) for f in self.fading], axis=1)
+        if self.slow:  # a tabulated model's slow variability: where it falls in the table
+            u = np.stack([v.next_block(periods) for v in self.slow], axis=1)
+            fade = np.concatenate([fade, self.channel.table.position(u)], axis=1)
+        fade = np.ascontiguousarray(fade)
         # CSI instants i (at i * csi_period) within [k0, k0 + periods) control periods.
         p_us = self.csi_period_us
         first = -(-k0 * self.dt_us // p_us)
