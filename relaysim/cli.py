@@ -1075,7 +1075,8 @@ def cache(ctx):
     """Where compiled code is cached, its size and entries (``relaysim cache clear`` empties it).
 
     The cache is keyed on relaysim's version and sources and, for a plugin, on the sources of
-    its whole package, so it cannot go stale; clearing it only costs a recompilation.
+    its whole package, so it cannot go stale; clearing it only costs a recompilation. The P.528
+    loss tables cached there (folder p528/) are listed with what each holds.
     """
     if ctx.invoked_subcommand is not None:
         return
@@ -1092,6 +1093,19 @@ def cache(ctx):
     for e in entries:
         t.add_row(e.name, f"{e.files:,}", f"{e.bytes / 1e6:.1f}", "yes" if e.current else "")
     out.print(t)
+    from relaysim.p528_tables import cached_tables
+
+    tables = cached_tables()
+    if tables:
+        t = Table()
+        for col in ("P.528 table (p528/)", "MHz", "height pairs (m)", "grid (d x p)", "MB"):
+            right, wraps = col in ("MHz", "MB"), col == "height pairs (m)"
+            t.add_column(col, justify="right" if right else "left", no_wrap=not wraps)
+        for c in tables:
+            pairs = ", ".join(f"{a:g}-{b:g}" for a, b in c.pairs_m) if c.f_mhz is not None else "unreadable"
+            mhz, size = (f"{c.f_mhz:g}" if c.f_mhz is not None else ""), f"{c.bytes / 1e6:.1f}"
+            t.add_row(Text(escaped(c.name)), mhz, pairs, f"{c.distances} x {c.percentages}", size)
+        Console(width=max(out.width, 120)).print(t)  # the file name whole
 
 
 @cache.command("clear")
