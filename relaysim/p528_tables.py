@@ -20,7 +20,8 @@ simulation's inner loop, so this module turns it into tables that compiled code 
   costly functions (``p676``'s ray trace through the atmosphere, and the layer properties it
   evaluates) answer repeated arguments from a memo, exact by construction (a pure function of the
   same floats), so a terminal's geometry is traced once instead of twice a call and a distance's
-  traces once for all its percentages: about 20 times faster, equal (``==``) to direct calls.
+  traces once for all its percentages: 0.66 ms a value on the default grids against about 117 ms
+  a direct call, and equal (``==``) to direct calls.
 * :func:`build_table`: a table on :data:`DEFAULT_D_KM` refined where linear interpolation in d
   is off (each interval's midpoint checked against the package), with nodes on each side of the
   jump at each pair's radio horizon, on the percentages :data:`DEFAULT_P`; and
@@ -73,14 +74,15 @@ POLARIZATIONS = {"horizontal": 0, "vertical": 1}
 #: The distances every table starts from: 0 to 1200 km (past the package's radio horizons of a
 #: 20 km relay: 571 km from a 1.5 m antenna, 954 km from an aircraft at 9 km, at 2.4 GHz), every
 #: 4 km.
-#: :func:`build_table` adds each interval's midpoint (so 2 km at least) and refines further where
+#: :func:`build_table` adds each interval's midpoint (so 2 km apart at most) and refines where
 #: the midpoint is off the chord by more than :data:`REFINE_TOL_DB`.
 DEFAULT_D_KM = np.arange(0.0, 1200.0 + 1e-9, 4.0)
 
 #: The time percentages of a table, 1 to 99: P.528's own 17 (1, 2, 5, 10, 15, ..., 95, 98, 99:
 #: where its Nakagami-Rice table is given, so that term is exactly linear in p between them),
-#: 9.999 (P.528's loss jumps at p = 10 %, by up to 2.3 dB: its correction for p < 10 stops
-#: there; with nodes at 9.999 and 10 the jump is confined to 0.001 %), and 13 more where linear
+#: 9.999 (P.528's loss jumps at p = 10 %, by 2.6 dB for 9 to 15 km at 800 km: its correction
+#: for p < 10 stops there; with nodes at 9.999 and 10 the jump is confined to 0.001 %), and 13
+#: more where linear
 #: interpolation in p was off by most (measured: within 0.043 dB of direct calls at every 0.25 %
 #: at 2.4 GHz, 5 height pairs x 15 distances 0-1200 km).
 # fmt: off
@@ -549,7 +551,7 @@ def build_table(
 
     The grid starts as ``d_km`` plus, for each pair within its range, a node on each side of
     the pair's radio horizon (:data:`HORIZON_BELOW_KM`, :data:`HORIZON_ABOVE_KM`: the loss
-    jumps there, by up to 6 dB at 2.4 GHz). Then every interval gets its midpoint, and an
+    jumps there, by 5.7 dB from 15 to 20 km at 2.4 GHz). Then every interval gets its midpoint, and an
     interval whose midpoint loss (at any pair and percentage) is off the chord of its ends by
     more than ``tol_db`` has both halves split in turn, down to :data:`MIN_STEP_KM`. Every pair
     gets every distance. ``progress(done, total)`` counts rows (pair x distance); the total
