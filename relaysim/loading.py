@@ -433,15 +433,21 @@ def _first_error(exc: ValidationError, source: str, overridden: typing.Collectio
     ):
         err = next(e for e in errors if e["type"] == "literal_error" and not isinstance(e.get("input"), dict))
     elif len(tagged) > 1 and any(e["type"] == "extra_forbidden" for e in errors):
-        # No member fits a mapping: an unknown key (a typo) says most, whatever order pydantic uses.
-        err = next(e for e in errors if e["type"] == "extra_forbidden")
+        # No member fits a mapping: an unknown key (a typo) says most, whatever order pydantic
+        # uses; that of the member with the fewest unknown keys, then the closest valid key (the
+        # typo's member), then the deepest (the member the input got furthest into).
+        unknown = {b: sum(e["type"] == "extra_forbidden" for e in es) for b, es in tagged.items()}
+        err = max(
+            (e for e in errors if e["type"] == "extra_forbidden"),
+            key=lambda e: (-unknown.get(_branch(e), 0), _closeness(e["loc"]), len(e["loc"])),
+        )
     else:
         err = next((e for e in errors if e["type"] != "literal_error"), errors[0])
     loc = err["loc"]
     where = _format_loc(loc)
     if err["type"] == "extra_forbidden":
         valid = _valid_keys(loc[:-1])
-        hint = difflib.get_close_matches(str(loc[-1]), valid, n=1, cutoff=0.5)
+        hint = _close_key(loc)
         msg = f"unknown key '{loc[-1]}'"
         msg += f"; did you mean '{hint[0]}'?" if hint else f"; valid keys: {', '.join(valid)}"
     else:
@@ -455,6 +461,16 @@ def _first_error(exc: ValidationError, source: str, overridden: typing.Collectio
             inside = "" if dotted == key else f"{where}: "
             return f"--set {key}: {inside}{msg}{more}"
     return f"{source}: {where}: {msg}{more}" if where else f"{source}: {msg}{more}"
+
+
+def _close_key(loc: tuple) -> list[str]:
+    """The valid key closest to the unknown key at ``loc`` (none, or one)."""
+    return difflib.get_close_matches(str(loc[-1]), _valid_keys(loc[:-1]), n=1, cutoff=0.5)
+
+
+def _closeness(loc: tuple) -> float:
+    """How close the unknown key at ``loc`` is to its closest valid key (0: none is close)."""
+    return max((difflib.SequenceMatcher(None, str(loc[-1]), k).ratio() for k in _close_key(loc)), default=0.0)
 
 
 def _format_loc(loc: tuple) -> str:
@@ -505,6 +521,10 @@ def _model_of(annotation: Any, tag: str | None) -> Any:
         return _model_of(args[0], tag)
     if origin in (typing.Union, types.UnionType, list, tuple):
         models = [m for a in args if (m := _model_of(a, tag)) is not None]
+        # a plain union's member is tagged by its class name (function-after[v(), Class] with a validator)
+        name = tag.rsplit(",", 1)[-1].strip(" ]") if tag is not None and tag.startswith("function-") else tag
+        if name is not None and (named := [m for m in models if m.__name__ == name]):
+            return named[0]
         if tag is not None:
             tagged = (
                 [m for m in models if typing.get_args(m.model_fields.get("kind").annotation) == (tag,)]

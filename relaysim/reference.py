@@ -29,7 +29,7 @@ every ``every`` periods. What it leaves out, because fused mode's extra work the
 the report ages, the trace's other columns and writing them. Scenarios with anything else on
 (the energy model, CSI latency, loss or error, a CSI period other than the control period, a
 link budget, a path-loss exponent other than 2, capf parameters beyond ``delta_min_deg`` and
-``angle_rule``, a drifting path: it models fixed paths only) are refused with
+``angle_rule``, a drifting path: it models fixed paths only; DVB-S2 or Shannon rates) are refused with
 :class:`ReferenceUnsupported`.
 
 Parts 1-2 (positions and fading) run a block of periods at a time and parts 3-5 (the periods'
@@ -115,6 +115,8 @@ def inputs_from(s) -> ReferenceInputs:
         why.append(f"capf parameters {sorted(set(params) - {'delta_min_deg', 'angle_rule'})}")
     if any(u.path.drift_mps is not None for u in s.mission_uavs):
         why.append("drifting paths")
+    if not isinstance(s.rates, str) and not hasattr(s.rates, "table") and not hasattr(s.rates, "thresholds"):
+        why.append("rate tables other than the paper's and explicit ones")
     if why:
         raise ReferenceUnsupported(f"the independent reference does not model {', '.join(why)}")
     dt = s.control_period_s

@@ -236,6 +236,64 @@ class Rates(_Model):
         return self
 
 
+#: A MODCOD set's name (relaysim.rates.DVBS2_SETS) or a list of MODCOD names.
+ModcodName = Annotated[str, Field(min_length=1, max_length=40)]
+
+
+class Dvbs2(_Model):
+    """DVB-S2's MODCODs (ETSI EN 302 307-1 Table 13; relaysim.rates.dvbs2_table)."""
+
+    #: None: the channel's noise bandwidth (the link budget's bandwidth_hz, 1 MHz by default),
+    #: so that Es/N0 = SNR.
+    symbol_rate_baud: Positive | None = None
+    #: Implementation margin added to every threshold (0: the standard's ideal receiver).
+    margin_db: Annotated[float, Field(ge=0, le=30)] = 0.0
+    #: A list is checked (at least one, each known, none twice) by relaysim.rates.dvbs2_modcods.
+    modcods: ModcodName | Annotated[list[ModcodName], Field(max_length=28)] = "all"
+
+    @model_validator(mode="after")
+    def _known(self) -> Dvbs2:
+        from relaysim.rates import dvbs2_modcods  # lazy, like rate_table's import
+
+        dvbs2_modcods(self.modcods)  # ValueError naming an unknown set or MODCOD
+        return self
+
+
+class Dvbs2Rates(_Model):
+    dvbs2: Dvbs2 = Dvbs2()
+
+
+class Shannon(_Model):
+    """Shannon's rate with a gap, B log2(1 + SNR / gap), as a staircase of SNR steps
+    (relaysim.rates.shannon_table)."""
+
+    #: None: the channel's noise bandwidth (the link budget's bandwidth_hz, 1 MHz by default).
+    bandwidth_hz: Positive | None = None
+    gap_db: Annotated[float, Field(ge=0, le=30)] = 0.0
+    step_db: Annotated[float, Field(gt=0, le=10)] = 0.05
+    #: The staircase's SNR range (over bandwidth_hz): rate 0 below the floor, held above the ceiling.
+    floor_db: Annotated[float, Field(ge=-100, le=100)] = -10.0
+    ceiling_db: Annotated[float, Field(ge=-100, le=100)] = 40.0
+
+    @model_validator(mode="after")
+    def _range(self) -> Shannon:
+        from relaysim.rates import MAX_SHANNON_THRESHOLDS, shannon_thresholds_db  # lazy
+
+        if not self.floor_db < self.ceiling_db:
+            raise ValueError(f"floor_db ({self.floor_db:g}) must be below ceiling_db ({self.ceiling_db:g})")
+        count = shannon_thresholds_db(self.step_db, self.floor_db, self.ceiling_db).size
+        if count > MAX_SHANNON_THRESHOLDS:
+            raise ValueError(
+                f"steps of {self.step_db:g} dB from {self.floor_db:g} to {self.ceiling_db:g} dB make "
+                f"{count} thresholds, more than {MAX_SHANNON_THRESHOLDS}; take larger steps"
+            )
+        return self
+
+
+class ShannonRates(_Model):
+    shannon: Shannon = Shannon()
+
+
 class Csi(_Model):
     #: None: every control period; else at least a microsecond (the clock's unit).
     period_s: Annotated[float, Field(ge=1e-6, le=MAX_PERIOD_S)] | None = None
@@ -384,7 +442,7 @@ class Scenario(_Model):
     relay: Relay
     mission_uavs: Annotated[list[MissionUav], Field(min_length=1, max_length=MAX_MISSION_UAVS)]
     channel: Channel = Channel()
-    rates: Literal["table1", "table2"] | NamedRates | Rates = "table1"
+    rates: Literal["table1", "table2"] | NamedRates | Rates | Dvbs2Rates | ShannonRates = "table1"
     csi: Csi = Csi()
     record: Record = Record()
     #: Where and when (needed by the sun when energy is on): the ground station's site and the
@@ -543,6 +601,18 @@ class Scenario(_Model):
 
         if isinstance(self.rates, str):
             return RateTable.named(self.rates)
+        if isinstance(self.rates, Dvbs2Rates | ShannonRates):
+            from relaysim.rates import dvbs2_table, shannon_table
+
+            # h is the SNR over the link budget's bandwidth (the default snr_ref's is 1 MHz too)
+            noise_hz = (self.channel.link_budget or LinkBudget()).bandwidth_hz
+            if isinstance(self.rates, Dvbs2Rates):
+                d = self.rates.dvbs2
+                return dvbs2_table(d.symbol_rate_baud or noise_hz, d.margin_db, d.modcods, noise_hz)
+            sh = self.rates.shannon
+            return shannon_table(
+                sh.bandwidth_hz or noise_hz, sh.gap_db, sh.step_db, sh.floor_db, sh.ceiling_db, noise_hz
+            )
         if isinstance(self.rates, NamedRates):
             table = RateTable.named(self.rates.table)
             thresholds, rates = table.thresholds, table.rates_bps
