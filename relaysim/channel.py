@@ -124,15 +124,23 @@ def dz2_at(z: float, node_alt: np.ndarray, out: np.ndarray) -> None:
 def table_snr_db(s: float, at_p: float, i: int, chan: np.ndarray) -> tuple[float, float]:
     """A tabulated model's SNR (dB) of link ``i`` at ground distance ``s`` (m) and fractional
     position ``at_p`` among the table's time percentages (``j + b``: ``b`` of the way from the
-    j-th to the next, in their normal quantiles; :meth:`relaysim.channel_models.Table.position`),
-    and its slope in ``s`` (dB/m): linear in both between the table's points. Beyond the table's
-    last distance: -inf (nothing gets through)."""
-    step, n_d, n_p = chan[ChannelParam.D_STEP], int(chan[ChannelParam.N_D]), int(chan[ChannelParam.N_P])
-    x = s / step
-    k = int(x)
-    if k >= n_d - 1:
+    j-th percentage to the next; :meth:`relaysim.channel_models.Table.position`), and its slope in
+    ``s`` (dB/m): linear in both between the table's nodes. The distance nodes need not be evenly
+    spaced (a model refines them where its loss bends or jumps): a cell index every ``CELL``
+    metres gives the node at or before the cell's start, and a short walk the node before ``s``.
+    Beyond the table's last distance: -inf (nothing gets through)."""
+    n_d, n_p = int(chan[ChannelParam.N_D]), int(chan[ChannelParam.N_P])
+    d_at, cells = int(chan[ChannelParam.D_AT]), int(chan[ChannelParam.N_CELLS])
+    c = int(s / chan[ChannelParam.CELL])
+    if c >= cells:
         return -math.inf, 0.0
-    a = x - k
+    k = int(chan[int(chan[ChannelParam.CELL_AT]) + c])
+    while k < n_d - 2 and chan[d_at + k + 1] <= s:
+        k += 1
+    d0, d1 = chan[d_at + k], chan[d_at + k + 1]
+    if s >= d1:  # past the last node
+        return -math.inf, 0.0
+    a = (s - d0) / (d1 - d0)
     at = int(chan[ChannelParam.TABLE_AT]) + (i * n_d + k) * n_p
     if n_p > 1:
         j = min(int(at_p), n_p - 2)
@@ -143,8 +151,11 @@ def table_snr_db(s: float, at_p: float, i: int, chan: np.ndarray) -> tuple[float
         lo, hi = chan[at], chan[at + 1]
     if lo == -math.inf or hi == -math.inf:  # no signal at one end (0 * inf would be nan)
         return -math.inf, 0.0
-    return lo + a * (hi - lo), (hi - lo) / step
+    return lo + a * (hi - lo), (hi - lo) / (d1 - d0)
 
+
+#: The cell of a table's distance index (m): a lookup walks from the node at or before its cell.
+TABLE_CELL_M = 100.0
 
 #: dB to a linear ratio: 10^(x/10) = exp(x * DB).
 DB = math.log(10.0) / 10.0
@@ -173,9 +184,9 @@ def link_mean_snr(
         d = math.sqrt(s2 + geo[i])
     else:
         n = geo.shape[0] // 3
-        if s2 > geo[LinkGeo.HORIZON2 * n + i]:
-            return 0.0, math.sqrt(geo[i] + geo[LinkGeo.CHORD * n + i] * sin2_half(s2))
         d = math.sqrt(geo[i] + geo[LinkGeo.CHORD * n + i] * sin2_half(s2))
+        if s2 > geo[LinkGeo.HORIZON2 * n + i] and chan[ChannelParam.HORIZON_CUT] != 0.0:
+            return 0.0, d
     if chan[ChannelParam.MODEL] == PAPER:
         return mean_snr(d, chan[ChannelParam.SNR_REF], chan[ChannelParam.D_REF], chan[ChannelParam.ALPHA]), d
     db, _ = table_snr_db(math.sqrt(s2), at_p, i, chan)
@@ -426,23 +437,33 @@ class ChannelModel:
     node_altitudes_m: np.ndarray  # (n+1,)
     sphere: bool = False
     table: Table | None = None
+    horizon_cut: bool = True  # on a round Earth, no signal beyond the 4/3-Earth horizons
 
     @property
     def params(self) -> np.ndarray:
         """Packed parameters for :func:`link_csi` and the batches (slots: ChannelParam, then a
         tabulated model's quantiles and SNRs)."""
         t = self.table
-        extra = 0 if t is None else t.snr_db.size
+        extra = 0 if t is None else t.d_m.size + int(math.ceil(t.d_m[-1] / TABLE_CELL_M)) + t.snr_db.size
         p = np.zeros(len(ChannelParam) + extra)
         p[ChannelParam.SNR_REF], p[ChannelParam.D_REF] = self.snr_ref, self.d_ref_m
         p[ChannelParam.ALPHA], p[ChannelParam.RANGE] = self.path_loss_exponent, self.range_m
         p[ChannelParam.MODEL] = PAPER if t is None else TABULATED
         p[ChannelParam.SPHERE] = 1.0 if self.sphere else 0.0
+        p[ChannelParam.HORIZON_CUT] = 1.0 if self.horizon_cut else 0.0
         if t is not None:
-            p[ChannelParam.D_STEP], p[ChannelParam.N_D], p[ChannelParam.N_P] = t.step_m, t.n_d, t.p.size
-            p[ChannelParam.P_MEDIAN] = t.position(np.zeros(1))[0]
-            p[ChannelParam.TABLE_AT] = len(ChannelParam)
-            p[len(ChannelParam) :] = t.snr_db.reshape(-1)
+            cell = TABLE_CELL_M
+            cells = int(math.ceil(t.d_m[-1] / cell))
+            index = np.searchsorted(t.d_m, np.arange(cells) * cell, side="right") - 1
+            p[ChannelParam.N_D], p[ChannelParam.N_P] = t.d_m.size, t.p.size
+            p[ChannelParam.P_MEDIAN] = t.position_of(np.array([50.0]))[0]
+            p[ChannelParam.CELL], p[ChannelParam.N_CELLS] = cell, cells
+            at = len(ChannelParam)
+            p[ChannelParam.D_AT], p[ChannelParam.CELL_AT] = at, at + t.d_m.size
+            p[ChannelParam.TABLE_AT] = at + t.d_m.size + cells
+            p[at : at + t.d_m.size] = t.d_m
+            p[at + t.d_m.size : at + t.d_m.size + cells] = np.maximum(index, 0)
+            p[at + t.d_m.size + cells :] = t.snr_db.reshape(-1)
         return p
 
     def dz2_for(self, altitude_m: float | None = None) -> np.ndarray:

@@ -1,17 +1,18 @@
 """Channel models chosen in the scenario (``channel.model``): the ``relaysim.channels``
-entry-point group, the contract of a tabulated model, and the tables built from one (cached).
+entry-point group, the contract of a tabulated model, and the table built from one for a run.
 
 ``paper`` is the paper's law, compiled in :mod:`relaysim.channel`. Every other model is
 *tabulated*: a class (registered under ``relaysim.channels``, like a strategy) that gives the
 basic transmission loss of a link over ground distance for the two terminals' heights, the
-carrier frequency and the time percentage (:class:`TabulatedModel`). relaysim evaluates it once
-per scenario on a grid (each link's heights, ``step_m`` apart up to ``max_distance_m``, at the
-model's ``percentages``), turns loss into SNR with the scenario's link budget, caches the table
-under the cache folder (``<cache root>/channels``, keyed on everything it depends on) and
-interpolates it in compiled code (:func:`relaysim.channel.table_snr_db`), for the engine and
-for every planner's prediction alike. So a model written in plain Python runs in fused mode at
-compiled speed. docs/plugins.md has the contract and an example; ``relaysim.testing.
-check_channel_model`` checks one.
+carrier frequency and the time percentage (:class:`TabulatedModel`). relaysim evaluates it for
+each link's heights on the model's distance nodes (an even grid, ``step_m`` apart up to
+``max_distance_m``, unless the model chooses its own) at its ``percentages``, turns loss into SNR
+with the scenario's link budget, and interpolates the table in compiled code
+(:func:`relaysim.channel.table_snr_db`), for the engine and for every planner's prediction alike.
+So a model written in plain Python runs in fused mode at compiled speed. A model whose law is
+expensive caches its own table (``p528``: :mod:`relaysim.p528_tables`, under the cache folder);
+a numpy law is evaluated at each run's start, in milliseconds. docs/plugins.md has the contract
+and an example; ``relaysim.testing.check_channel_model`` checks one.
 
 The link budget: ``SNR_dB = K_dB - L_dB`` with ``K_dB = 10 log10(snr_ref) + FSPL(d_ref, f)``, so
 a model that is free space gives the paper's SNR at every distance (``snr_ref`` at ``d_ref``,
@@ -21,15 +22,9 @@ the square law); ``f`` is ``channel.link_budget.carrier_hz`` (2.4 GHz when the s
 
 from __future__ import annotations
 
-import hashlib
-import json
 import math
-import os
-import tempfile
 from collections.abc import Callable
 from dataclasses import dataclass
-from pathlib import Path
-from statistics import NormalDist
 from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
@@ -40,49 +35,54 @@ from relaysim.errors import PLUGIN_ERRORS, ScenarioError
 if TYPE_CHECKING:
     from relaysim.scenario import Scenario
 
-#: The table file format; a change starts fresh cache files.
-TABLE_FORMAT = 1
+#: ``progress(done, total)``: how far a table's building has come.
+Progress = Callable[[int, int], None]
 
 
 @dataclass(frozen=True, slots=True)
 class Table:
-    """A tabulated model's SNR (dB) for each link at ground distances ``0, step_m, ..., (n_d - 1)
-    step_m`` and time percentages ``p`` (ascending; ``u`` their normal quantiles): ``snr_db``
-    has shape (links, n_d, len(p))."""
+    """A tabulated model's SNR (dB) for each link at the ground distances ``d_m`` (ascending from
+    0; not necessarily evenly spaced) and time percentages ``p`` (ascending): ``snr_db`` has shape
+    (links, len(d_m), len(p))."""
 
-    step_m: float
+    d_m: np.ndarray
     p: np.ndarray
     snr_db: np.ndarray
 
-    @property
-    def n_d(self) -> int:
-        return int(self.snr_db.shape[1])
-
-    @property
-    def u(self) -> np.ndarray:
-        """The percentages' normal quantiles."""
-        return np.array([NormalDist().inv_cdf(x / 100.0) for x in self.p])
+    def position_of(self, p: np.ndarray) -> np.ndarray:
+        """Where percentages ``p`` fall among the table's: ``j + b`` with ``b`` the fraction of
+        the way from the j-th percentage to the next, linearly in p (clamped to the first and
+        last), which the compiled lookup reads (:func:`relaysim.channel.table_snr_db`)."""
+        return np.interp(p, self.p, np.arange(self.p.size, dtype=np.float64))
 
     def position(self, u: np.ndarray) -> np.ndarray:
-        """Where standard normals ``u`` fall among the percentages: ``j + b`` with ``b`` the
-        fraction of the way from the j-th quantile to the next (clamped to the first and last),
-        which the compiled lookup reads (:func:`relaysim.channel.table_snr_db`)."""
-        return np.interp(u, self.u, np.arange(self.p.size, dtype=np.float64))
+        """:meth:`position_of` the percentages ``100 Phi(u)`` of standard normals ``u`` (the slow
+        variability's)."""
+        from scipy.special import ndtr  # here: only a model with time variability needs it
+
+        return self.position_of(100.0 * ndtr(u))
 
 
 class TabulatedModel:
     """The contract of a tabulated channel model (subclass it, or provide the same attributes).
 
-    Class attributes: ``name``; ``version`` (a change rebuilds cached tables); ``earth``, the
-    geometry it is meant for by default (``"sphere"`` or ``"flat"``); ``percentages``, the time
-    percentages tabulated (``(50.0,)``: the median only, no time variability); ``step_m`` and
-    ``max_distance_m``, the distance grid (beyond its end a link has no signal). The scenario's
-    ``channel.model_params`` are the constructor's keyword arguments.
+    Class attributes: ``name``; ``version`` (part of :meth:`identity`); ``earth``, the geometry
+    it is meant for by default (``"sphere"`` or ``"flat"``); ``horizon_cut``, whether on a round
+    Earth relaysim gives a link beyond the 4/3-Earth radio horizons no signal (true), or the
+    model's loss says what gets through there (false: a model of diffraction, as P.528);
+    ``percentages``, the time percentages tabulated (``(50.0,)``: the median only, no time
+    variability); ``step_m`` and ``max_distance_m``, the distance grid (beyond its end a link has
+    no signal). The scenario's ``channel.model_params`` are the constructor's keyword arguments.
+
+    :meth:`loss_db` is the law. A model may also define :meth:`loss_table` to choose its own
+    distance nodes (refined where its loss bends or jumps) or to build, and cache, an expensive
+    table its own way; by default it is :meth:`loss_db` on the even grid, a link at a time.
     """
 
     name: ClassVar[str] = ""
     version: ClassVar[str] = "1"
     earth: ClassVar[str] = "sphere"
+    horizon_cut: ClassVar[bool] = True
     percentages: tuple[float, ...] = (50.0,)
     step_m: float = 1_000.0
     max_distance_m: float = 1_000_000.0
@@ -94,6 +94,26 @@ class TabulatedModel:
         between terminals at heights ``h_1_m <= h_2_m``, frequency ``f_mhz``, time percentages
         ``p`` (the loss not exceeded for p % of the time)."""
         raise NotImplementedError
+
+    def loss_table(
+        self, pairs: list[tuple[float, float]], f_mhz: float, progress: Progress | None = None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(distance nodes in km, percentages, loss in dB of shape (pairs, nodes, percentages)) for
+        the height pairs ``pairs`` (lower first); ``progress(done, total)`` as it goes."""
+        step, top = float(self.step_m), float(self.max_distance_m)
+        if not (step > 0 and top > step):
+            raise ValueError("want 0 < step_m < max_distance_m")
+        p = np.asarray(self.percentages, dtype=np.float64)
+        d_km = np.arange(int(top // step) + 1) * step / 1000.0
+        out = np.empty((len(pairs), d_km.size, p.size))
+        for i, (h_1, h_2) in enumerate(pairs):
+            loss = np.asarray(self.loss_db(d_km, h_1, h_2, f_mhz, p), dtype=np.float64)
+            if loss.shape != (d_km.size, p.size):
+                raise ValueError(f"loss_db returned shape {loss.shape}, want {(d_km.size, p.size)}")
+            out[i] = loss
+            if progress is not None:
+                progress(i + 1, len(pairs))
+        return d_km, p, out
 
     def identity(self) -> dict[str, Any]:
         """Everything the table depends on besides the scenario's geometry and frequency
@@ -173,7 +193,7 @@ def build_channel(s: Scenario, progress: Callable[[int, int], None] | None = Non
                 f"channel model '{c.model}' needs a constant relay altitude for now: its table is built "
                 f"for relay.altitude_m; turn the energy model off (energy: null) or use model: paper"
             )
-        table = cached_table(s, model, alts, progress)
+        table = build_table(s, model, alts, progress)
     return ChannelModel(
         snr_ref=c.resolved_snr_ref,
         d_ref_m=c.d_ref_m,
@@ -183,6 +203,7 @@ def build_channel(s: Scenario, progress: Callable[[int, int], None] | None = Non
         node_altitudes_m=alts,
         sphere=sphere_for(s, model),
         table=table,
+        horizon_cut=bool(getattr(model, "horizon_cut", True)),
     )
 
 
@@ -192,78 +213,30 @@ def link_constant_db(s: Scenario) -> float:
     return 10.0 * math.log10(c.resolved_snr_ref) + free_space_loss_db(c.d_ref_m, carrier_hz(s))
 
 
-def table_key(s: Scenario, model: TabulatedModel, alts: np.ndarray) -> str:
-    """The cache key of a scenario's table: a hash of the model's identity, the frequency, the
-    link constant, the heights and the grids."""
-    doc = {
-        "format": TABLE_FORMAT,
-        "identity": model.identity(),
-        "f_hz": carrier_hz(s),
-        "k_db": link_constant_db(s),
-        "relay_m": s.relay.altitude_m,
-        "nodes_m": [float(a) for a in alts],
-        "step_m": float(model.step_m),
-        "max_m": float(model.max_distance_m),
-        "p": [float(x) for x in model.percentages],
-    }
-    return hashlib.sha256(json.dumps(doc, sort_keys=True, default=repr).encode()).hexdigest()[:20]
-
-
-def tables_folder() -> Path:
-    """Where tables are cached (``relaysim cache`` lists it; ``relaysim cache clear`` empties it)."""
-    from relaysim.compiled import cache_root
-
-    return cache_root() / "channels"
-
-
-def cached_table(
-    s: Scenario, model: TabulatedModel, alts: np.ndarray, progress: Callable[[int, int], None] | None = None
-) -> Table:
-    """The scenario's table from the cache, or built (:func:`build_table`) and cached."""
-    name = s.channel.model
-    path = tables_folder() / f"{name.replace(':', '_')}-{table_key(s, model, alts)}.npz"
-    if path.is_file():
-        with np.load(path) as f:
-            return Table(float(f["step_m"]), f["p"], f["snr_db"])
-    table = build_table(s, model, alts, progress)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".npz.tmp")
-    with os.fdopen(fd, "wb") as f:
-        np.savez(f, step_m=table.step_m, p=table.p, snr_db=table.snr_db)
-    os.replace(tmp, path)  # two processes building the same table: the last rename wins, same data
-    return table
-
-
 def build_table(
     s: Scenario, model: TabulatedModel, alts: np.ndarray, progress: Callable[[int, int], None] | None = None
 ) -> Table:
-    """Evaluate ``model`` for every link of ``s`` (the relay at ``relay.altitude_m``, each node at
-    its own altitude) on the model's grid; ``progress(done, links)`` after each link."""
-    step, top = float(model.step_m), float(model.max_distance_m)
-    if not (step > 0 and top > step):
-        raise ScenarioError(f"channel model '{s.channel.model}': want 0 < step_m < max_distance_m")
-    p = np.asarray(model.percentages, dtype=np.float64)
-    if p.ndim != 1 or p.size == 0 or np.any(np.diff(p) <= 0) or p[0] <= 0 or p[-1] >= 100:
-        raise ScenarioError(f"channel model '{s.channel.model}': percentages must ascend within (0, 100)")
-    d_km = np.arange(int(top // step) + 1) * step / 1000.0
-    f_mhz = carrier_hz(s) / 1e6
-    k_db = link_constant_db(s)
+    """The model's table for every link of ``s`` (the relay at ``relay.altitude_m``, each node at
+    its own altitude; :meth:`TabulatedModel.loss_table`), as SNR in dB."""
+    name = s.channel.model
     z = s.relay.altitude_m
-    out = np.empty((alts.size, d_km.size, p.size))
-    for i, h in enumerate(alts):
-        try:
-            loss = np.asarray(model.loss_db(d_km, min(h, z), max(h, z), f_mhz, p), dtype=np.float64)
-        except ScenarioError:
-            raise
-        except PLUGIN_ERRORS as exc:
-            why = f"{type(exc).__name__}: {exc}"
-            raise ScenarioError(f"channel model '{s.channel.model}': loss_db raised {why}") from None
-        if loss.shape != (d_km.size, p.size):
-            raise ScenarioError(
-                f"channel model '{s.channel.model}': loss_db returned shape {loss.shape}, "
-                f"want {(d_km.size, p.size)}"
-            )
-        out[i] = k_db - np.where(np.isfinite(loss), loss, np.inf)
-        if progress is not None:
-            progress(i + 1, alts.size)
-    return Table(step, p, out)
+    pairs = [(float(min(h, z)), float(max(h, z))) for h in alts]
+    try:
+        d_km, p, loss = model.loss_table(pairs, carrier_hz(s) / 1e6, progress)
+    except ScenarioError:
+        raise
+    except (TypeError, ValueError) as exc:
+        raise ScenarioError(f"channel model '{name}': {exc}") from None
+    except PLUGIN_ERRORS as exc:
+        why = f"{type(exc).__name__}: {exc}"
+        raise ScenarioError(f"channel model '{name}': its table failed: {why}") from None
+    d_km, p, loss = (np.asarray(a, dtype=np.float64) for a in (d_km, p, loss))
+    if d_km.ndim != 1 or d_km.size < 2 or d_km[0] != 0 or np.any(np.diff(d_km) <= 0):
+        raise ScenarioError(f"channel model '{name}': its distances must ascend from 0 (at least two)")
+    if p.ndim != 1 or p.size == 0 or np.any(np.diff(p) <= 0) or p[0] <= 0 or p[-1] >= 100:
+        raise ScenarioError(f"channel model '{name}': percentages must ascend within (0, 100)")
+    if loss.shape != (len(pairs), d_km.size, p.size) or np.isnan(loss).any():
+        want = (len(pairs), d_km.size, p.size)
+        raise ScenarioError(f"channel model '{name}': its table must be numbers of shape {want}")
+    snr = link_constant_db(s) - np.where(np.isfinite(loss), loss, np.inf)
+    return Table(d_km * 1000.0, p, snr)

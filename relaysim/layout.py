@@ -254,9 +254,10 @@ class ChannelParam(Layout):
     """Private: slots of the channel's packed parameters (``ChannelModel.params``, the run
     state's ``chan``; relaysim.channel): the mean SNR at the reference distance, that distance
     (m), the path-loss exponent, the range limit D (m; inf: none); the model (``PAPER`` or
-    ``TABULATED``), the round Earth (1.0) or a flat one (0.0); a tabulated model's table: its
-    distance step (m), distances, time percentages, the median's position among them, and where
-    its SNRs (dB) start in the array (after these slots)."""
+    ``TABULATED``), the round Earth (1.0) or a flat one (0.0), whether a round Earth's horizon
+    cuts a link (1.0); a tabulated model's table: its distance nodes and time percentages, the
+    median's position among these, its distance index (cell size, cells), and where its
+    distances, its index and its SNRs (dB) start in the array (after these slots)."""
 
     SNR_REF = auto()
     D_REF = auto()
@@ -264,10 +265,14 @@ class ChannelParam(Layout):
     RANGE = auto()
     MODEL = auto()
     SPHERE = auto()
-    D_STEP = auto()
+    HORIZON_CUT = auto()
     N_D = auto()
     N_P = auto()
     P_MEDIAN = auto()
+    CELL = auto()
+    N_CELLS = auto()
+    D_AT = auto()
+    CELL_AT = auto()
     TABLE_AT = auto()
 
 

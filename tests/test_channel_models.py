@@ -1,11 +1,11 @@
 """Tabulated channel models (relaysim/channel_models.py): a free-space model written as a
-plugin reproduces the paper's law through the table; the table is built once and cached; a
+plugin reproduces the paper's law through the table; the table is the model at its nodes; a
 model's time variability is a slow process that both modes see alike; bad models get one line."""
 
 import numpy as np
 import pytest
 
-from relaysim.channel_models import TabulatedModel, build_channel, free_space_loss_db, tables_folder
+from relaysim.channel_models import TabulatedModel, build_channel, free_space_loss_db
 from relaysim.engine.run import simulate
 from relaysim.errors import ScenarioError
 from relaysim.loading import load_scenario
@@ -47,11 +47,6 @@ def scenario(model, *extra):
     return load_scenario(BASE, [f"channel.model={HERE}:{model}", "duration.control_periods=4000", *extra])
 
 
-@pytest.fixture(autouse=True)
-def own_cache(tmp_path, monkeypatch):
-    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "cache"))  # tables land in a fresh folder
-
-
 def test_free_space_through_the_table_is_the_papers_law():
     s = scenario("FreeSpace")
     paper = build_channel(load_scenario(BASE))
@@ -83,17 +78,14 @@ def test_a_run_under_the_table_carries_what_the_paper_carries(tmp_path):
     assert b.mean_throughput_bps == pytest.approx(a.mean_throughput_bps, rel=0.01)
 
 
-def test_the_table_is_built_once_and_cached():
+def test_the_table_is_the_model_evaluated_once_a_link_at_its_nodes():
     FreeSpace.calls = 0
-    s = scenario("FreeSpace")
-    build_channel(s)
-    assert FreeSpace.calls == 4  # one call a link
-    build_channel(s)
-    assert FreeSpace.calls == 4  # read back
-    assert len(list(tables_folder().glob("*.npz"))) == 1
-    build_channel(scenario("FreeSpace", "channel.model_params={extra_db: 1.0}"))
-    assert FreeSpace.calls == 8  # another parameter, another table
-    assert len(list(tables_folder().glob("*.npz"))) == 2
+    table = build_channel(scenario("FreeSpace")).table
+    assert FreeSpace.calls == 4  # one call a link, at the run's start
+    np.testing.assert_array_equal(table.d_m, np.arange(1001) * 1000.0)  # step_m up to max_distance_m
+    assert table.snr_db.shape == (4, 1001, 1)
+    other = build_channel(scenario("FreeSpace", "channel.model_params={extra_db: 1.0}")).table
+    np.testing.assert_allclose(other.snr_db, table.snr_db - 1.0, atol=1e-9)  # a parameter reaches the law
 
 
 def spread_db(links, paper):

@@ -323,12 +323,13 @@ def test_static_best_refuses_more_samples_than_memory_allows_before_sampling(tmp
     # 5e6 positions; the least interval that fits is 60000 * 4 / (5e6 - 4) = 0.048000038 s,
     # rounded up to 0.0481.
     from relaysim.engine import simulate
-    from relaysim.errors import StrategyRuntimeError
+    from relaysim.errors import StrategyLoadError
 
     s = load_scenario(find_scenario("paper-s2"), ["strategy_params.static-best.sample_every_s=0.001"])
-    with pytest.raises(StrategyRuntimeError) as info:
+    with pytest.raises(StrategyLoadError) as info:  # a configuration the scenario cannot take
         simulate(s, strategy="static-best", out_dir=tmp_path)
     message = str(info.value)
+    assert message.startswith("strategy 'static-best' cannot run this scenario: ")
     assert "would sample 4 nodes 60,000,001 times over the run's 60000 s" in message
     assert message.endswith("use sample_every_s >= 0.0481") and "\n" not in message
 
