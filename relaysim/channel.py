@@ -130,17 +130,19 @@ def table_snr_db(s: float, at_p: float, i: int, chan: np.ndarray) -> tuple[float
     metres gives the node at or before the cell's start, and a short walk the node before ``s``.
     Beyond the table's last distance: -inf (nothing gets through)."""
     n_d, n_p = int(chan[ChannelParam.N_D]), int(chan[ChannelParam.N_P])
-    d_at, cells = int(chan[ChannelParam.D_AT]), int(chan[ChannelParam.N_CELLS])
-    c = int(s / chan[ChannelParam.CELL])
-    if c >= cells:
+    d_at = int(chan[ChannelParam.D_AT])  # (node, 1 / its interval's length) pairs
+    c = int(s * (1.0 / TABLE_CELL_M))
+    if c >= int(chan[ChannelParam.N_CELLS]):
         return -math.inf, 0.0
     k = int(chan[int(chan[ChannelParam.CELL_AT]) + c])
-    while k < n_d - 2 and chan[d_at + k + 1] <= s:
+    while k < n_d - 2 and chan[d_at + 2 * k + 2] <= s:
         k += 1
-    d0, d1 = chan[d_at + k], chan[d_at + k + 1]
-    if s >= d1:  # past the last node
+    while k > 0 and chan[d_at + 2 * k] > s:  # s * (1 / cell) rounded up into the next cell
+        k -= 1
+    inv = chan[d_at + 2 * k + 1]
+    a = (s - chan[d_at + 2 * k]) * inv
+    if a >= 1.0:  # past the last node
         return -math.inf, 0.0
-    a = (s - d0) / (d1 - d0)
     at = int(chan[ChannelParam.TABLE_AT]) + (i * n_d + k) * n_p
     if n_p > 1:
         j = min(int(at_p), n_p - 2)
@@ -151,7 +153,7 @@ def table_snr_db(s: float, at_p: float, i: int, chan: np.ndarray) -> tuple[float
         lo, hi = chan[at], chan[at + 1]
     if lo == -math.inf or hi == -math.inf:  # no signal at one end (0 * inf would be nan)
         return -math.inf, 0.0
-    return lo + a * (hi - lo), (hi - lo) / (d1 - d0)
+    return lo + a * (hi - lo), (hi - lo) * inv
 
 
 #: The cell of a table's distance index (m): a lookup walks from the node at or before its cell.
@@ -444,7 +446,7 @@ class ChannelModel:
         """Packed parameters for :func:`link_csi` and the batches (slots: ChannelParam, then a
         tabulated model's quantiles and SNRs)."""
         t = self.table
-        extra = 0 if t is None else t.d_m.size + int(math.ceil(t.d_m[-1] / TABLE_CELL_M)) + t.snr_db.size
+        extra = 0 if t is None else 2 * t.d_m.size + int(math.ceil(t.d_m[-1] / TABLE_CELL_M)) + t.snr_db.size
         p = np.zeros(len(ChannelParam) + extra)
         p[ChannelParam.SNR_REF], p[ChannelParam.D_REF] = self.snr_ref, self.d_ref_m
         p[ChannelParam.ALPHA], p[ChannelParam.RANGE] = self.path_loss_exponent, self.range_m
@@ -458,12 +460,13 @@ class ChannelModel:
             p[ChannelParam.N_D], p[ChannelParam.N_P] = t.d_m.size, t.p.size
             p[ChannelParam.P_MEDIAN] = t.position_of(np.array([50.0]))[0]
             p[ChannelParam.CELL], p[ChannelParam.N_CELLS] = cell, cells
-            at = len(ChannelParam)
-            p[ChannelParam.D_AT], p[ChannelParam.CELL_AT] = at, at + t.d_m.size
-            p[ChannelParam.TABLE_AT] = at + t.d_m.size + cells
-            p[at : at + t.d_m.size] = t.d_m
-            p[at + t.d_m.size : at + t.d_m.size + cells] = np.maximum(index, 0)
-            p[at + t.d_m.size + cells :] = t.snr_db.reshape(-1)
+            at, nodes = len(ChannelParam), 2 * t.d_m.size
+            p[ChannelParam.D_AT], p[ChannelParam.CELL_AT] = at, at + nodes
+            p[ChannelParam.TABLE_AT] = at + nodes + cells
+            p[at : at + nodes : 2] = t.d_m
+            p[at + 1 : at + nodes - 2 : 2] = 1.0 / np.diff(t.d_m)
+            p[at + nodes : at + nodes + cells] = np.maximum(index, 0)
+            p[at + nodes + cells :] = t.snr_db.reshape(-1)
         return p
 
     def dz2_for(self, altitude_m: float | None = None) -> np.ndarray:
