@@ -89,6 +89,39 @@ class P528(TabulatedModel):
         from relaysim import p528_tables as t
 
         asked = [self.pair(h_1, h_2) for h_1, h_2 in pairs]
-        table = t.cached_loss_table(f_mhz, asked, p=self.percentages, polarization=self.polarization,
-                                    progress=progress)  # fmt: skip
+        with _BuildBar(len(asked), f_mhz) as bar:  # shown only if the table is built, not read
+            table = t.cached_loss_table(f_mhz, asked, p=self.percentages, polarization=self.polarization,
+                                        progress=progress or bar.update)  # fmt: skip
         return table.d_km, table.p, table.loss_db
+
+
+class _BuildBar:
+    """A progress bar on stderr for a P.528 table being built (rows: height pair x distance),
+    opened at the first row, so a table read from the cache shows nothing."""
+
+    def __init__(self, pairs: int, f_mhz: float) -> None:
+        self.pairs, self.f_mhz = pairs, f_mhz
+        self.bar = None
+
+    def update(self, done: int, total: int) -> None:
+        if self.bar is None:
+            from rich.console import Console
+            from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+            console = Console(stderr=True)
+            console.print(
+                f"building the ITU-R P.528 table for {self.pairs} links at {self.f_mhz:g} MHz "
+                "(once: it is cached, see relaysim cache)"
+            )
+            self.bar = Progress(TextColumn("P.528"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+                                console=console, transient=True)  # fmt: skip
+            self.task = self.bar.add_task("", total=total)
+            self.bar.start()
+        self.bar.update(self.task, completed=done, total=total)
+
+    def __enter__(self) -> _BuildBar:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self.bar is not None:
+            self.bar.stop()
