@@ -35,7 +35,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from relaysim.compiled import kernel, step
-from relaysim.layout import ChannelParam, LinkGeo
+from relaysim.layout import ChannelParam, LinkGeo, TableNode
 
 if TYPE_CHECKING:
     from relaysim.channel_models import Table
@@ -135,12 +135,12 @@ def table_snr_db(s: float, at_p: float, i: int, chan: np.ndarray) -> tuple[float
     if c >= int(chan[ChannelParam.N_CELLS]):
         return -math.inf, 0.0
     k = int(chan[int(chan[ChannelParam.CELL_AT]) + c])
-    while k < n_d - 2 and chan[d_at + 2 * k + 2] <= s:
+    while k < n_d - 2 and chan[d_at + NODE * (k + 1) + TableNode.D] <= s:
         k += 1
-    while k > 0 and chan[d_at + 2 * k] > s:  # s * (1 / cell) rounded up into the next cell
+    while k > 0 and chan[d_at + NODE * k + TableNode.D] > s:  # s * (1 / cell) rounded into the next cell
         k -= 1
-    inv = chan[d_at + 2 * k + 1]
-    a = (s - chan[d_at + 2 * k]) * inv
+    inv = chan[d_at + NODE * k + TableNode.INV]
+    a = (s - chan[d_at + NODE * k + TableNode.D]) * inv
     if a >= 1.0:  # past the last node
         return -math.inf, 0.0
     at = int(chan[ChannelParam.TABLE_AT]) + (i * n_d + k) * n_p
@@ -150,11 +150,14 @@ def table_snr_db(s: float, at_p: float, i: int, chan: np.ndarray) -> tuple[float
         lo = chan[at + j] + b * (chan[at + j + 1] - chan[at + j])
         hi = chan[at + n_p + j] + b * (chan[at + n_p + j + 1] - chan[at + n_p + j])
     else:
-        lo, hi = chan[at], chan[at + 1]
+        lo, hi = chan[at], chan[at + n_p]  # n_p = 1: the next node's
     if lo == -math.inf or hi == -math.inf:  # no signal at one end (0 * inf would be nan)
         return -math.inf, 0.0
     return lo + a * (hi - lo), (hi - lo) * inv
 
+
+#: Floats a distance node takes.
+NODE = TableNode.end()
 
 #: The cell of a table's distance index (m): a lookup walks from the node at or before its cell.
 TABLE_CELL_M = 100.0
@@ -385,31 +388,30 @@ class FadingStream:
 
 
 @kernel
-def gauss_markov_block(u: np.ndarray, rho: float, innovations: np.ndarray, out: np.ndarray) -> None:
-    """Advance a stationary standard-normal first-order Gauss-Markov process ``u[0]`` over a
-    block, one value per period into ``out``: ``u <- rho u + sqrt(1 - rho^2) e``."""
+def gauss_markov_block(x: float, rho: float, innovations: np.ndarray, out: np.ndarray) -> float:
+    """Advance a stationary standard-normal first-order Gauss-Markov process from ``x`` over a
+    block, one value per period into ``out``: ``x <- rho x + sqrt(1 - rho^2) e``; returns the last."""
     s = math.sqrt(1.0 - rho * rho)
-    x = u[0]
     for j in range(innovations.shape[0]):
         x = rho * x + s * innovations[j]
         out[j] = x
-    u[0] = x
+    return x
 
 
 class SlowVariability:
     """The slow time variability of one link under a tabulated model: a standard normal ``u``
     with correlation ``rho = exp(-Tc / correlation_time)`` between control periods, read as the
-    normal quantile of the time percentage (``p = 100 Phi(u)``) at which the table is looked up.
-    Like fading, it depends on time only (common random numbers)."""
+    time percentage ``p = 100 Phi(u)`` at which the table is looked up. Like fading, it depends
+    on time only (common random numbers)."""
 
     def __init__(self, rng: np.random.Generator, rho: float) -> None:
         self._rng = rng
         self._rho = float(rho)
-        self._u = rng.standard_normal(1)  # the stationary distribution
+        self._u = float(rng.standard_normal())  # the stationary distribution
 
     def next_block(self, periods: int) -> np.ndarray:
         out = np.empty(periods)
-        gauss_markov_block(self._u, self._rho, self._rng.standard_normal(periods), out)
+        self._u = gauss_markov_block(self._u, self._rho, self._rng.standard_normal(periods), out)
         return out
 
 
@@ -446,7 +448,8 @@ class ChannelModel:
         """Packed parameters for :func:`link_csi` and the batches (slots: ChannelParam, then a
         tabulated model's quantiles and SNRs)."""
         t = self.table
-        extra = 0 if t is None else 2 * t.d_m.size + int(math.ceil(t.d_m[-1] / TABLE_CELL_M)) + t.snr_db.size
+        cells = 0 if t is None else int(math.ceil(t.d_m[-1] / TABLE_CELL_M))
+        extra = 0 if t is None else NODE * t.d_m.size + cells + t.snr_db.size
         p = np.zeros(len(ChannelParam) + extra)
         p[ChannelParam.SNR_REF], p[ChannelParam.D_REF] = self.snr_ref, self.d_ref_m
         p[ChannelParam.ALPHA], p[ChannelParam.RANGE] = self.path_loss_exponent, self.range_m
@@ -455,16 +458,15 @@ class ChannelModel:
         p[ChannelParam.HORIZON_CUT] = 1.0 if self.horizon_cut else 0.0
         if t is not None:
             cell = TABLE_CELL_M
-            cells = int(math.ceil(t.d_m[-1] / cell))
             index = np.searchsorted(t.d_m, np.arange(cells) * cell, side="right") - 1
             p[ChannelParam.N_D], p[ChannelParam.N_P] = t.d_m.size, t.p.size
-            p[ChannelParam.P_MEDIAN] = t.position_of(np.array([50.0]))[0]
+            p[ChannelParam.P_MEDIAN] = float(t.position_of(np.array(50.0)))
             p[ChannelParam.CELL], p[ChannelParam.N_CELLS] = cell, cells
-            at, nodes = len(ChannelParam), 2 * t.d_m.size
+            at, nodes = len(ChannelParam), NODE * t.d_m.size
             p[ChannelParam.D_AT], p[ChannelParam.CELL_AT] = at, at + nodes
             p[ChannelParam.TABLE_AT] = at + nodes + cells
-            p[at : at + nodes : 2] = t.d_m
-            p[at + 1 : at + nodes - 2 : 2] = 1.0 / np.diff(t.d_m)
+            p[at + TableNode.D : at + nodes : NODE] = t.d_m
+            p[at + TableNode.INV : at + nodes - NODE : NODE] = 1.0 / np.diff(t.d_m)
             p[at + nodes : at + nodes + cells] = np.maximum(index, 0)
             p[at + nodes + cells :] = t.snr_db.reshape(-1)
         return p

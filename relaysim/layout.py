@@ -276,6 +276,15 @@ class ChannelParam(Layout):
     TABLE_AT = auto()
 
 
+class TableNode(Layout):
+    """Private: a tabulated model's distance node in the channel's packed parameters
+    (relaysim.channel): the distance (m), then 1 / the length of the interval it starts (0 for
+    the last node)."""
+
+    D = auto()
+    INV = auto()
+
+
 class LinkGeo(Layout):
     """Private: the blocks of a run's link geometry for the relay's altitude (the state's ``dz2``,
     ``ChannelModel.dz2_for``; relaysim.channel), each ``n+1`` long: the squared altitude

@@ -12,7 +12,7 @@ import pytest
 from relaysim import energy as E
 from relaysim.engine import simulate
 from relaysim.engine.run import energy_model
-from relaysim.errors import ScenarioError, StrategyRuntimeError
+from relaysim.errors import ScenarioError, StrategyLoadError, StrategyRuntimeError
 from relaysim.results import load_results
 from relaysim.scenario import find_scenario, load_scenario
 from relaysim.strategy import Decision
@@ -293,7 +293,7 @@ def _capf_solar():
 
 def test_capf_solar_without_energy_says_what_to_do(tmp_path):
     s = load_scenario(find_scenario("paper-s2"), ["duration.control_periods=100"])
-    with pytest.raises(StrategyRuntimeError, match="needs the energy model"):
+    with pytest.raises(StrategyLoadError, match="capf-solar' cannot run this scenario: .*energy model"):
         simulate(s, strategy="capf-solar", out_dir=tmp_path)
 
 

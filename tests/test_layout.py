@@ -86,10 +86,11 @@ def test_private_world_parameters_are_named_in_their_packed_order():
 
     ch = ChannelModel(7.84, 1000.0, 2.5, 3e5, 0.0, np.zeros(2))
     p = ch.params
-    assert p.shape == (len(ChannelParam),) == (4,)
+    assert p.shape == (len(ChannelParam),)  # the paper's law: no table after the slots
     assert (p[ChannelParam.SNR_REF], p[ChannelParam.D_REF], p[ChannelParam.ALPHA], p[ChannelParam.RANGE]) == (
         7.84, 1000.0, 2.5, 3e5
     )  # fmt: skip
+    assert (p[ChannelParam.MODEL], p[ChannelParam.SPHERE], p[ChannelParam.HORIZON_CUT]) == (0.0, 0.0, 1.0)
     t = RateTable.from_values((1.8, 3.6), (1.0, 2.0, 4.0)).table
     assert t.shape == (len(RateRow), 3) == (2, 3)
     assert list(t[RateRow.LOWER]) == [0.0, 1.8, 3.6] and list(t[RateRow.RATE]) == [1.0, 2.0, 4.0]

@@ -17,7 +17,7 @@ import pytest
 torch = pytest.importorskip("torch")
 
 from relaysim.engine import simulate  # noqa: E402
-from relaysim.errors import StrategyRuntimeError  # noqa: E402
+from relaysim.errors import StrategyLoadError  # noqa: E402
 from relaysim.results import load_results  # noqa: E402
 from relaysim_strategies import sb3_safe  # noqa: E402
 from relaysim_strategies.policy import load_model  # noqa: E402
@@ -244,5 +244,5 @@ def test_a_model_trained_on_other_observations_is_refused_in_one_line(tmp_path, 
     for trust in (False, True):
         options = {"policy_model": str(tmp_path / "p.zip"), **({"trust_policy_model": True} if trust else {})}
         want = r"trained on 3 observation values and 1 action values; this scenario has 22 and 1 \(4 links"
-        with pytest.raises(StrategyRuntimeError, match=want):
+        with pytest.raises(StrategyLoadError, match=want):  # the scenario cannot take this model
             simulate(s, strategy="policy", out_dir=tmp_path / str(trust), options=options)
