@@ -52,11 +52,10 @@ def test_ntias_reference_values_through_the_compiled_lookup(d, h_1, h_2, f, pol,
 
 @pytest.fixture(scope="module")
 def s2_table():
-    """P.528's table for paper-s2's links on a coarse base grid (the refinement still puts nodes
-    beside each horizon and wherever the loss bends), built once for the module."""
-    pairs = [(1.5, 20_000.0), (5_000.0, 20_000.0), (8_000.0, 20_000.0)]
-    base = np.arange(0.0, 960.0 + 1e-9, 16.0)
-    return pt.build_table(2_400.0, pairs, base, pt.DEFAULT_P, "vertical")
+    """P.528's table for paper-s2's links as a run under p528 builds it (the same cache entry, so
+    built once on a machine: about 35 s)."""
+    pairs = [P528().pair(h, 20_000.0) for h in (0.0, 5_000.0, 8_000.0, 3_000.0)]
+    return pt.cached_loss_table(2_400.0, pairs, p=P528().percentages)
 
 
 def test_random_points_agree_with_direct_calls(s2_table):
