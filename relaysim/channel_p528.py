@@ -37,7 +37,11 @@ class P528(TabulatedModel):
     max_distance_m: float = 1_200_000.0
 
     def __init__(
-        self, polarization: str = "vertical", clamp_heights: bool = False, time_variability: bool = True
+        self,
+        polarization: str = "vertical",
+        clamp_heights: bool = False,
+        time_variability: bool = True,
+        grid_km: float = 4.0,
     ) -> None:
         from relaysim import p528_tables as t
 
@@ -48,7 +52,12 @@ class P528(TabulatedModel):
         for key, value in (("clamp_heights", clamp_heights), ("time_variability", time_variability)):
             if not isinstance(value, bool):
                 raise ValueError(f"{key} must be true or false, got {value!r}")
+        if isinstance(grid_km, bool) or not isinstance(grid_km, int | float) or not 0.5 <= grid_km <= 50:
+            raise ValueError(f"grid_km must be a number from 0.5 to 50, got {grid_km!r}")
         self.polarization = polarization
+        #: The even distance grid the table starts from (km, to 1200 km), refined beside each
+        #: horizon and wherever the loss bends (p528_tables.build_table): coarser builds faster.
+        self.grid_km = float(grid_km)
         self.clamp_heights = clamp_heights
         self.time_variability = time_variability
         self.percentages = tuple(float(x) for x in t.DEFAULT_P) if time_variability else (50.0,)
@@ -90,8 +99,9 @@ class P528(TabulatedModel):
 
         asked = [self.pair(h_1, h_2) for h_1, h_2 in pairs]
         with _BuildBar(len(asked), f_mhz) as bar:  # shown only if the table is built, not read
-            table = t.cached_loss_table(f_mhz, asked, p=self.percentages, polarization=self.polarization,
-                                        progress=progress or bar.update)  # fmt: skip
+            grid = np.arange(0.0, t.DEFAULT_D_KM[-1] + 1e-9, self.grid_km)
+            table = t.cached_loss_table(f_mhz, asked, grid, self.percentages, self.polarization,
+                                        progress or bar.update)  # fmt: skip
         return table.d_km, table.p, table.loss_db
 
 

@@ -22,6 +22,11 @@ from relaysim.results import load_results  # noqa: E402
 
 # NTIA's "Example Values" (github.com/NTIA/p528 README, commit 74870ab): d km, h_1 m, h_2 m,
 # f MHz, polarization, p %, basic transmission loss dB.
+#: A coarser start for P.528's grid than the default 4 km (the refinement still puts nodes beside
+#: every horizon and wherever the loss bends, to 0.05 dB): a quarter of the build time.
+GRID = {"grid_km": 16.0}
+P528_SETS = ["channel.model=p528", "channel.range_m=null", "channel.model_params={grid_km: 16}"]
+
 NTIA_EXAMPLES = [
     (15.0, 10.0, 1_000.0, 500.0, "horizontal", 50.0, 110.0),
     (100.0, 100.0, 15_000.0, 3_600.0, "horizontal", 90.0, 151.6),
@@ -52,10 +57,12 @@ def test_ntias_reference_values_through_the_compiled_lookup(d, h_1, h_2, f, pol,
 
 @pytest.fixture(scope="module")
 def s2_table():
-    """P.528's table for paper-s2's links as a run under p528 builds it (the same cache entry, so
-    built once on a machine: about 35 s)."""
-    pairs = [P528().pair(h, 20_000.0) for h in (0.0, 5_000.0, 8_000.0, 3_000.0)]
-    return pt.cached_loss_table(2_400.0, pairs, p=P528().percentages)
+    """P.528's table for paper-s2's links as the runs below build it (GRID: the same cache entry,
+    so built once on a machine)."""
+    model = P528(**GRID)
+    pairs = [model.pair(h, 20_000.0) for h in (0.0, 5_000.0, 8_000.0, 3_000.0)]
+    grid = np.arange(0.0, pt.DEFAULT_D_KM[-1] + 1e-9, GRID["grid_km"])
+    return pt.cached_loss_table(2_400.0, pairs, grid, model.percentages)
 
 
 def test_random_points_agree_with_direct_calls(s2_table):
@@ -84,11 +91,11 @@ def test_beside_the_horizon_the_jump_is_kept(s2_table):
             )
 
 
-def test_a_run_under_p528_is_identical_in_both_modes(tmp_path):
+def test_the_bundled_p528_scenario_runs_identically_in_both_modes(tmp_path):
     traces = {}
     for mode in ("event", "fused"):
-        s = load_scenario(find_scenario("paper-s2"), [
-            "channel.model=p528", "channel.range_m=null", f"mode={mode}", f"name=p528-{mode}",
+        s = load_scenario(find_scenario("paper-s2-p528"), [
+            "channel.model_params={grid_km: 16}", f"mode={mode}", f"name=p528-{mode}",
             "duration.control_periods=6000", "record.every_periods=10",
         ])  # fmt: skip
         simulate(s, strategy="capf", out_dir=tmp_path)
@@ -100,7 +107,7 @@ def test_a_run_under_p528_is_identical_in_both_modes(tmp_path):
 
 
 def test_the_planners_prediction_is_the_engines_law_at_the_median():
-    s = load_scenario(find_scenario("paper-s2"), ["channel.model=p528", "channel.range_m=null"])
+    s = load_scenario(find_scenario("paper-s2"), P528_SETS)
     channel = build_channel(s)
     assert channel.sphere and not channel.horizon_cut
     # The ground station 250 km from the relay: SNR = K - L(250 km, 1.5 m, 20 km, 2.4 GHz, 50 %).

@@ -1,7 +1,5 @@
 """End-to-end: every bundled paper scenario, shortened with --set, through the console script."""
 
-import importlib.util
-
 import pandas as pd
 import pytest
 
@@ -12,10 +10,6 @@ CASES = [
     ("paper-s2", "fixed", 4),
     ("paper-s2-weighted", "capf", 4),
     ("paper-s3", "capf-game", 4),
-    pytest.param(
-        "paper-s2-p528", "capf", 4,
-        marks=pytest.mark.skipif(importlib.util.find_spec("p528") is None, reason="needs the p528 extra"),
-    ),  # fmt: skip
 ]
 
 
