@@ -107,7 +107,7 @@ class TabulatedModel:
         d_km = np.arange(int(top // step) + 1) * step / 1000.0
         out = np.empty((len(pairs), d_km.size, p.size))
         for i, (h_1, h_2) in enumerate(pairs):
-            loss = np.asarray(self.loss_db(d_km, h_1, h_2, f_mhz, p), dtype=np.float64)
+            loss = _real_array(self.loss_db(d_km, h_1, h_2, f_mhz, p))
             if loss.shape != (d_km.size, p.size):
                 raise ValueError(f"loss_db returned shape {loss.shape}, want {(d_km.size, p.size)}")
             out[i] = loss
@@ -158,6 +158,12 @@ def create(s: Scenario) -> TabulatedModel | None:
             )
         return None
     factory = registry.CHANNELS.load(c.model)
+    if isinstance(factory, type) and issubclass(factory, Paper):
+        return create(s.model_copy(update={"channel": c.model_copy(update={"model": "paper"})}))
+    if not (isinstance(factory, type) and callable(getattr(factory, "loss_db", None))):
+        # checked before the call: the name may come from a file, and calling any callable
+        # (subprocess:run) with the file's model_params would run what the file asks for
+        raise ScenarioError(f"channel model '{c.model}' is not a channel model class (one with loss_db())")
     try:
         model = factory(**c.model_params)
     except (TypeError, ValueError) as exc:
@@ -165,10 +171,12 @@ def create(s: Scenario) -> TabulatedModel | None:
     except PLUGIN_ERRORS as exc:
         why = f"{type(exc).__name__}: {exc}"
         raise ScenarioError(f"channel model '{c.model}' failed to build: {why}") from None
-    if isinstance(model, Paper):
-        return None
     if not callable(getattr(model, "loss_db", None)):
         raise ScenarioError(f"channel model '{c.model}' has no loss_db() method")
+    if getattr(model, "earth", "sphere") not in ("flat", "sphere"):
+        raise ScenarioError(f"channel model '{c.model}': earth must be 'flat' or 'sphere', got {model.earth!r}")
+    if not isinstance(getattr(model, "horizon_cut", True), bool | np.bool_):
+        raise ScenarioError(f"channel model '{c.model}': horizon_cut must be true or false, got {model.horizon_cut!r}")
     return model
 
 
@@ -223,6 +231,7 @@ def build_table(
     pairs = [(float(min(h, z)), float(max(h, z))) for h in alts]
     try:
         d_km, p, loss = model.loss_table(pairs, carrier_hz(s) / 1e6, progress)
+        d_km, p, loss = (_real_array(a) for a in (d_km, p, loss))
     except ScenarioError:
         raise
     except (TypeError, ValueError) as exc:
@@ -230,13 +239,22 @@ def build_table(
     except PLUGIN_ERRORS as exc:
         why = f"{type(exc).__name__}: {exc}"
         raise ScenarioError(f"channel model '{name}': its table failed: {why}") from None
-    d_km, p, loss = (np.asarray(a, dtype=np.float64) for a in (d_km, p, loss))
-    if d_km.ndim != 1 or d_km.size < 2 or d_km[0] != 0 or np.any(np.diff(d_km) <= 0):
-        raise ScenarioError(f"channel model '{name}': its distances must ascend from 0 (at least two)")
-    if p.ndim != 1 or p.size == 0 or np.any(np.diff(p) <= 0) or p[0] <= 0 or p[-1] >= 100:
+    if d_km.ndim != 1 or d_km.size < 2 or d_km[0] != 0 or not np.all(np.diff(d_km) > 0) or not np.isfinite(d_km[-1]):
+        raise ScenarioError(f"channel model '{name}': its distances must ascend from 0 (at least two, finite)")
+    if p.ndim != 1 or p.size == 0 or not np.all(np.diff(p) > 0) or not (p[0] > 0 and p[-1] < 100):
         raise ScenarioError(f"channel model '{name}': percentages must ascend within (0, 100)")
-    if loss.shape != (len(pairs), d_km.size, p.size) or np.isnan(loss).any():
+    if loss.shape != (len(pairs), d_km.size, p.size):
         want = (len(pairs), d_km.size, p.size)
-        raise ScenarioError(f"channel model '{name}': its table must be numbers of shape {want}")
+        raise ScenarioError(f"channel model '{name}': its table must have shape {want}, got {loss.shape}")
+    if np.isnan(loss).any() or np.isneginf(loss).any():
+        raise ScenarioError(f"channel model '{name}': its loss must be numbers or +inf (no signal), never NaN or -inf")
     snr = link_constant_db(s) - np.where(np.isfinite(loss), loss, np.inf)
     return Table(d_km * 1000.0, p, snr)
+
+
+def _real_array(a: Any) -> np.ndarray:
+    """``a`` as float64, refusing what is not real numbers (strings, objects, complex) in one line."""
+    out = np.asarray(a)
+    if out.dtype.kind not in "biuf":
+        raise ValueError(f"its table must be real numbers, got {out.dtype.name} values")
+    return out.astype(np.float64)

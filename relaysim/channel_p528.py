@@ -45,7 +45,7 @@ class P528(TabulatedModel):
     ) -> None:
         from relaysim import p528_tables as t
 
-        if polarization not in t.POLARIZATIONS:
+        if not isinstance(polarization, str) or polarization not in t.POLARIZATIONS:
             raise ValueError(
                 f"polarization must be one of {', '.join(t.POLARIZATIONS)}, got {polarization!r}"
             )

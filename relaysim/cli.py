@@ -580,6 +580,9 @@ def validate(file, overrides, as_json):
     path = find_scenario(file)
     s = load_scenario(path, overrides)
     check_strategy_params(s)
+    from relaysim.channel_models import create
+
+    create(s)  # the channel model and its model_params (its table is built only by a run)
     resolved = s.resolved()
     if as_json:
         click.echo(json.dumps(resolved, indent=2))
