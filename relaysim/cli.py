@@ -185,6 +185,12 @@ def _load_named(path, overrides, imports):
 
 def _scenario_options(f):
     f = click.option(
+        "--channel-model",
+        metavar="MODULE:CLASS",
+        help="Use a channel model that is a class in a module, not an installed plugin: this imports "
+        "the module (runs its code), so only the command line can ask for it (docs/security.md).",
+    )(f)
+    f = click.option(
         "--set",
         "overrides",
         multiple=True,
@@ -192,6 +198,14 @@ def _scenario_options(f):
         help="Override a scenario value, e.g. duration.control_periods=20000 (repeatable; VALUE is YAML).",
     )(f)
     return f
+
+
+def _channel_model(overrides, channel_model) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    """(overrides, imports) with ``--channel-model``: set as ``channel.model`` and allowed to
+    import (relaysim.loading.check_strategy_names)."""
+    if channel_model is None:
+        return tuple(overrides), ()
+    return (*overrides, f"channel.model={json.dumps(channel_model)}"), (channel_model,)
 
 
 @cli.command()
@@ -207,7 +221,7 @@ def _scenario_options(f):
 )
 @click.option("--quiet", "-q", is_flag=True, help="No progress bar and no summary table.")
 @_policy_options
-def run(scenario, strategy, seed, overrides, out_dir, mode, quiet, policy_fn, policy_model):
+def run(scenario, strategy, seed, overrides, channel_model, out_dir, mode, quiet, policy_fn, policy_model):
     """Run one strategy on a scenario and write the results.
 
     SCENARIO is a YAML file or the name of a bundled scenario (default, paper-s1, paper-s2,
@@ -218,7 +232,8 @@ def run(scenario, strategy, seed, overrides, out_dir, mode, quiet, policy_fn, po
     from relaysim.loading import find_scenario
 
     path = find_scenario(scenario)
-    s, note = _load_named(path, overrides, (strategy,) if strategy else ())
+    overrides, imports = _channel_model(overrides, channel_model)
+    s, note = _load_named(path, overrides, ((strategy,) if strategy else ()) + imports)
     options = _options([strategy or s.strategy], policy_fn, policy_model).get(strategy or s.strategy)
     total = s.duration.control_periods
     started = time.perf_counter()
@@ -376,6 +391,7 @@ def compare(
     executor,
     connect_timeout,
     overrides,
+    channel_model,
     out_dir,
     quiet,
     policy_fn,
@@ -396,7 +412,8 @@ def compare(
     from relaysim.loading import find_scenario
 
     strategies = [n.strip() for n in names.split(",") if n.strip()]
-    s, note = _load_named(find_scenario(scenario), overrides, strategies)
+    overrides, imports = _channel_model(overrides, channel_model)
+    s, note = _load_named(find_scenario(scenario), overrides, (*strategies, *imports))
     if len(strategies) < 2:
         raise click.UsageError("give at least two strategies, e.g. --strategies fixed,capf")
     check_strategies(strategies)
@@ -572,13 +589,14 @@ def sweep(
 @click.argument("file", metavar="FILE")
 @_scenario_options
 @click.option("--json", "as_json", is_flag=True, help="Print the resolved scenario as JSON.")
-def validate(file, overrides, as_json):
+def validate(file, overrides, channel_model, as_json):
     """Check a scenario file and print its resolved values (defaults filled in)."""
     from relaysim.engine.run import check_strategy_params
     from relaysim.loading import find_scenario, load_scenario
 
     path = find_scenario(file)
-    s = load_scenario(path, overrides)
+    overrides, imports = _channel_model(overrides, channel_model)
+    s = load_scenario(path, overrides, imports=imports)
     check_strategy_params(s)
     from relaysim.channel_models import create
 

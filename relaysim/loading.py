@@ -54,9 +54,10 @@ def load_scenario(
 
 
 def check_strategy_names(raw: dict[str, Any], source: str, imports: typing.Collection[str] = ()) -> None:
-    """Refuse ``module:attr`` strategy names (``strategy`` and ``strategy_params`` keys) in a
-    file: importing a module runs its code, which a data file must never be able to ask for.
-    Names in ``imports`` (asked for on the command line) and registered names pass."""
+    """Refuse ``module:attr`` strategy names (``strategy`` and ``strategy_params`` keys) and
+    channel models (``channel.model``) in a file: importing a module runs its code, which a data
+    file must never be able to ask for. Names in ``imports`` (asked for on the command line:
+    ``--strategy``, ``--channel-model``) and registered names pass."""
     names = []
     if isinstance(raw.get("strategy"), str):
         names.append(("strategy", raw["strategy"]))
@@ -73,6 +74,17 @@ def check_strategy_names(raw: dict[str, Any], source: str, imports: typing.Colle
                 f"{source}: {where}: '{name}' would import code; files name strategies only by their "
                 f"registered name (see `relaysim strategies`); to run a class from a module, ask for "
                 f"it on the command line: --strategy {name}"
+            )
+    channel = raw.get("channel")
+    model = channel.get("model") if isinstance(channel, dict) else None
+    if isinstance(model, str) and ":" in model and model not in imports:
+        from relaysim import registry
+
+        if model not in registry.CHANNELS.available():
+            raise ScenarioError(
+                f"{source}: channel.model: '{model[:200]}' would import code; files name channel models "
+                f"only by their registered name (see `relaysim channels`); to use a class from a module, "
+                f"ask for it on the command line: --channel-model {model[:200]}"
             )
 
 

@@ -44,7 +44,10 @@ class Spread(FreeSpace):
 
 
 def scenario(model, *extra):
-    return load_scenario(BASE, [f"channel.model={HERE}:{model}", "duration.control_periods=4000", *extra])
+    target = f"{HERE}:{model}"  # a module's class: allowed because asked for, as --channel-model does
+    return load_scenario(
+        BASE, [f"channel.model={target}", "duration.control_periods=4000", *extra], imports={target}
+    )
 
 
 def test_free_space_through_the_table_is_the_papers_law():
@@ -70,7 +73,7 @@ def test_free_space_through_the_table_is_the_papers_law():
 def test_a_run_under_the_table_carries_what_the_paper_carries(tmp_path):
     for name, model in (("paper", "paper"), ("table", f"{HERE}:FreeSpace")):
         over = [f"name=fs-{name}", f"channel.model={model}", "duration.control_periods=4000"]
-        s = load_scenario(BASE, over)
+        s = load_scenario(BASE, over, imports={f"{HERE}:FreeSpace"})
         simulate(s, strategy="capf", out_dir=tmp_path)
     summary = load_results(tmp_path, tables=("summary",)).summary.set_index("scenario")
     a, b = summary.loc["fs-paper"], summary.loc["fs-table"]
@@ -123,4 +126,6 @@ def test_bad_models_get_one_line():
         build_channel(load_scenario(BASE, ["channel.model_params={extra_db: 1}"]))
     with pytest.raises(ScenarioError, match="needs a constant relay altitude"):
         solar = ROOT / "scenarios" / "solar-24h-summer.yaml"
-        build_channel(load_scenario(solar, [f"channel.model={HERE}:FreeSpace"]))
+        build_channel(
+            load_scenario(solar, [f"channel.model={HERE}:FreeSpace"], imports={f"{HERE}:FreeSpace"})
+        )

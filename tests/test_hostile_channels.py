@@ -85,7 +85,9 @@ class HorizonWord(Flat):
 
 
 def scenario(model, *extra):
-    return load_scenario(BASE, [f"channel.model={model}", "duration.control_periods=200", *extra])
+    return load_scenario(
+        BASE, [f"channel.model={model}", "duration.control_periods=200", *extra], imports={model}
+    )
 
 
 def test_the_well_formed_model_builds():  # the control: the others differ from it in one thing
@@ -131,4 +133,40 @@ def test_p528_polarization_must_be_a_name():
 
 def test_validate_checks_the_channel_model():
     result = CliRunner().invoke(cli, ["validate", str(BASE), "--set", "channel.model=nope"])
-    assert result.exit_code != 0 and "unknown channel model 'nope'" in str(result.output) + str(result.exception)
+    assert result.exit_code != 0 and "unknown channel model 'nope'" in str(result.output) + str(
+        result.exception
+    )
+
+
+def test_a_file_or_set_cannot_import_a_channel_model(tmp_path):
+    """channel.model as module:Class imports the module (runs its code): a file or --set may name
+    only registered models; --channel-model on the command line may name a class."""
+    from relaysim.errors import ScenarioError
+
+    evil = tmp_path / "evil.yaml"
+    evil.write_text(f"extends: {BASE}\nchannel: {{model: 'os:system'}}\n")
+    with pytest.raises(
+        ScenarioError, match=r"channel\.model: 'os:system' would import code.*--channel-model os:system"
+    ):
+        load_scenario(evil)
+    with pytest.raises(ScenarioError, match="would import code"):
+        load_scenario(BASE, ["channel.model=tests.test_channel_models:FreeSpace"])
+    ok = load_scenario(BASE, ["channel.model=tests.test_channel_models:FreeSpace"],
+                       imports={"tests.test_channel_models:FreeSpace"})  # fmt: skip
+    assert ok.channel.model == "tests.test_channel_models:FreeSpace"
+    assert load_scenario(BASE, ["channel.model=p528"]).channel.model == "p528"  # registered: fine
+
+
+def test_the_command_line_can_ask_for_a_module_channel_model(tmp_path):
+    from .conftest import run_cli
+
+    refused = run_cli(
+        "run", str(BASE), "--set", "channel.model=subprocess:run", "--out", str(tmp_path), cwd=tmp_path
+    )
+    assert (
+        refused.returncode == 1
+        and "would import code" in refused.stderr
+        and "Traceback" not in refused.stderr
+    )
+    asked = run_cli("validate", str(BASE), "--channel-model", "tests.test_channel_models:FreeSpace", cwd=ROOT)
+    assert asked.returncode == 0, asked.stderr
