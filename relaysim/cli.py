@@ -225,7 +225,7 @@ def run(scenario, strategy, seed, overrides, channel_model, out_dir, mode, quiet
     """Run one strategy on a scenario and write the results.
 
     SCENARIO is a YAML file or the name of a bundled scenario (default, paper-s1, paper-s2,
-    paper-s2-migrating, paper-s2-weighted, paper-s2-wind, paper-s3, solar-24h-summer,
+    paper-s2-migrating, paper-s2-p528, paper-s2-weighted, paper-s2-wind, paper-s3, solar-24h-summer,
     solar-24h-winter, solar-24h-winter-wind); without it the bundled default runs.
     """
     from relaysim.engine import simulate
