@@ -174,9 +174,12 @@ def create(s: Scenario) -> TabulatedModel | None:
     if not callable(getattr(model, "loss_db", None)):
         raise ScenarioError(f"channel model '{c.model}' has no loss_db() method")
     if getattr(model, "earth", "sphere") not in ("flat", "sphere"):
-        raise ScenarioError(f"channel model '{c.model}': earth must be 'flat' or 'sphere', got {model.earth!r}")
+        raise ScenarioError(
+            f"channel model '{c.model}': earth must be 'flat' or 'sphere', got {model.earth!r:.60}"
+        )
     if not isinstance(getattr(model, "horizon_cut", True), bool | np.bool_):
-        raise ScenarioError(f"channel model '{c.model}': horizon_cut must be true or false, got {model.horizon_cut!r}")
+        cut = model.horizon_cut
+        raise ScenarioError(f"channel model '{c.model}': horizon_cut must be true or false, got {cut!r:.60}")
     return model
 
 
@@ -239,17 +242,27 @@ def build_table(
     except PLUGIN_ERRORS as exc:
         why = f"{type(exc).__name__}: {exc}"
         raise ScenarioError(f"channel model '{name}': its table failed: {why}") from None
-    if d_km.ndim != 1 or d_km.size < 2 or d_km[0] != 0 or not np.all(np.diff(d_km) > 0) or not np.isfinite(d_km[-1]):
-        raise ScenarioError(f"channel model '{name}': its distances must ascend from 0 (at least two, finite)")
-    if p.ndim != 1 or p.size == 0 or not np.all(np.diff(p) > 0) or not (p[0] > 0 and p[-1] < 100):
+    ascending = d_km.ndim == 1 and d_km.size >= 2 and d_km[0] == 0 and bool(np.all(np.diff(d_km) > 0))
+    if not (ascending and np.isfinite(d_km[-1])):
+        raise ScenarioError(
+            f"channel model '{name}': its distances must ascend from 0 (at least two, finite)"
+        )
+    if not percentages_ok(p):
         raise ScenarioError(f"channel model '{name}': percentages must ascend within (0, 100)")
     if loss.shape != (len(pairs), d_km.size, p.size):
         want = (len(pairs), d_km.size, p.size)
         raise ScenarioError(f"channel model '{name}': its table must have shape {want}, got {loss.shape}")
     if np.isnan(loss).any() or np.isneginf(loss).any():
-        raise ScenarioError(f"channel model '{name}': its loss must be numbers or +inf (no signal), never NaN or -inf")
-    snr = link_constant_db(s) - np.where(np.isfinite(loss), loss, np.inf)
-    return Table(d_km * 1000.0, p, snr)
+        raise ScenarioError(
+            f"channel model '{name}': its loss must be numbers or +inf (no signal), never NaN or -inf"
+        )
+    return Table(d_km * 1000.0, p, link_constant_db(s) - loss)  # +inf loss: -inf SNR, no signal
+
+
+def percentages_ok(p: np.ndarray) -> bool:
+    """Whether ``p`` is a table's time percentages: a non-empty 1-D array ascending within (0, 100)."""
+    p = np.asarray(p, dtype=np.float64)
+    return p.ndim == 1 and p.size > 0 and bool(np.all(np.diff(p) > 0)) and bool(p[0] > 0 and p[-1] < 100)
 
 
 def _real_array(a: Any) -> np.ndarray:

@@ -487,14 +487,14 @@ def check_channel_model(factory, params: Mapping[str, Any] | None = None) -> Non
     something. Raises ``AssertionError`` listing every problem found."""
     import json
 
-    from relaysim.channel_models import TabulatedModel
+    from relaysim.channel_models import TabulatedModel, percentages_ok
     from relaysim.engine.run import simulate
 
     params = dict(params or {})
     problems: list[str] = []
     model = factory(**params)
     p = np.asarray(getattr(model, "percentages", ()), dtype=np.float64)
-    if p.ndim != 1 or p.size == 0 or np.any(np.diff(p) <= 0) or p[0] <= 0 or p[-1] >= 100:
+    if not percentages_ok(p):
         problems.append(
             f"percentages must ascend within (0, 100), got {getattr(model, 'percentages', None)!r}"
         )
