@@ -181,6 +181,7 @@ def power_law_refine(
     ``_minimize_neldermead`` step for step (its initial simplex, coefficients rho 1, chi 2,
     psi 0.5, sigma 0.5, stopping rule and ordering; no bounds, no function-call limit), so the
     same iterates; returns the loss there. tests/test_learn_static.py checks it against scipy."""
+    at = (nodes, dz2, reach2, rates, range2, objective, mid_x, mid_y, spread)  # the loss's arguments
     sim = np.empty((3, 2))
     fsim = np.empty(3)
     sim[0, 0], sim[0, 1] = x0, y0
@@ -188,8 +189,7 @@ def power_law_refine(
         sim[k + 1, 0], sim[k + 1, 1] = x0, y0
         sim[k + 1, k] = (1.0 + 0.05) * sim[k + 1, k] if sim[k + 1, k] != 0.0 else 0.00025
     for k in range(3):
-        fsim[k] = _search_loss(sim[k, 0], sim[k, 1], nodes, dz2, reach2, rates, range2, objective,
-                               mid_x, mid_y, spread)  # fmt: skip
+        fsim[k] = _search_loss(sim[k, 0], sim[k, 1], *at)
     _sort_simplex(sim, fsim)
     iterations = 1
     while iterations < maxiter:
@@ -204,11 +204,11 @@ def power_law_refine(
         by = (sim[0, 1] + sim[1, 1]) / 2
         wx, wy = sim[2, 0], sim[2, 1]
         xr, yr = 2.0 * bx - 1.0 * wx, 2.0 * by - 1.0 * wy
-        fxr = _search_loss(xr, yr, nodes, dz2, reach2, rates, range2, objective, mid_x, mid_y, spread)
+        fxr = _search_loss(xr, yr, *at)
         shrink = False
         if fxr < fsim[0]:
             xe, ye = 3.0 * bx - 2.0 * wx, 3.0 * by - 2.0 * wy
-            fxe = _search_loss(xe, ye, nodes, dz2, reach2, rates, range2, objective, mid_x, mid_y, spread)
+            fxe = _search_loss(xe, ye, *at)
             if fxe < fxr:
                 sim[2, 0], sim[2, 1], fsim[2] = xe, ye, fxe
             else:
@@ -217,14 +217,14 @@ def power_law_refine(
             sim[2, 0], sim[2, 1], fsim[2] = xr, yr, fxr
         elif fxr < fsim[2]:  # outside contraction
             xc, yc = 1.5 * bx - 0.5 * wx, 1.5 * by - 0.5 * wy
-            fxc = _search_loss(xc, yc, nodes, dz2, reach2, rates, range2, objective, mid_x, mid_y, spread)
+            fxc = _search_loss(xc, yc, *at)
             if fxc <= fxr:
                 sim[2, 0], sim[2, 1], fsim[2] = xc, yc, fxc
             else:
                 shrink = True
         else:  # inside contraction
             xcc, ycc = 0.5 * bx + 0.5 * wx, 0.5 * by + 0.5 * wy
-            fxcc = _search_loss(xcc, ycc, nodes, dz2, reach2, rates, range2, objective, mid_x, mid_y, spread)
+            fxcc = _search_loss(xcc, ycc, *at)
             if fxcc < fsim[2]:
                 sim[2, 0], sim[2, 1], fsim[2] = xcc, ycc, fxcc
             else:
@@ -233,8 +233,7 @@ def power_law_refine(
             for j in range(1, 3):
                 sim[j, 0] = sim[0, 0] + 0.5 * (sim[j, 0] - sim[0, 0])
                 sim[j, 1] = sim[0, 1] + 0.5 * (sim[j, 1] - sim[0, 1])
-                fsim[j] = _search_loss(sim[j, 0], sim[j, 1], nodes, dz2, reach2, rates, range2, objective,
-                                       mid_x, mid_y, spread)  # fmt: skip
+                fsim[j] = _search_loss(sim[j, 0], sim[j, 1], *at)
         iterations += 1
         _sort_simplex(sim, fsim)
     out[0], out[1] = sim[0, 0], sim[0, 1]
