@@ -100,3 +100,20 @@ def register_plugins(folder: Path, module: str, source: str, names: dict[str, st
         "PYTHONPATH", os.pathsep.join(filter(None, [str(folder), os.environ.get("PYTHONPATH")]))
     )
     registry.refresh()  # the caller refreshes again after undoing monkeypatch
+
+
+def install_as_distribution(example: Path, package: str, group: str, target: Path) -> None:
+    """Put the example package folder ``example`` (its import package ``package``) on ``target``
+    with real .dist-info metadata and its ``group`` entry points, as pip would, read from its own
+    pyproject.toml (so the docs' package is what is tested)."""
+    import tomllib
+
+    meta = tomllib.loads((example / "pyproject.toml").read_text())["project"]
+    shutil.copytree(example / package, target / package)
+    info = target / f"{package}-{meta['version']}.dist-info"
+    info.mkdir()
+    (info / "METADATA").write_text(
+        f"Metadata-Version: 2.1\nName: {meta['name']}\nVersion: {meta['version']}\n"
+    )
+    eps = meta["entry-points"][group]
+    (info / "entry_points.txt").write_text(f"[{group}]\n" + "".join(f"{k} = {v}\n" for k, v in eps.items()))

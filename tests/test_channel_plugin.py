@@ -3,8 +3,6 @@ through the ``relaysim.channels`` entry point, passes ``check_channel_model``, r
 and carries what its law says; the conformance check catches a broken model."""
 
 import math
-import shutil
-import tomllib
 
 import numpy as np
 import pytest
@@ -16,7 +14,7 @@ from relaysim.loading import load_scenario
 from relaysim.results import load_results
 from relaysim.testing import check_channel_model
 
-from .conftest import ROOT
+from .conftest import ROOT, install_as_distribution
 
 EXAMPLE = ROOT / "examples" / "relaysim-log-distance"
 
@@ -25,17 +23,7 @@ EXAMPLE = ROOT / "examples" / "relaysim-log-distance"
 def installed(tmp_path, monkeypatch):
     """The example on a path with real .dist-info metadata, read from its own pyproject.toml."""
     site = tmp_path / "site"
-    meta = tomllib.loads((EXAMPLE / "pyproject.toml").read_text())["project"]
-    shutil.copytree(EXAMPLE / "relaysim_log_distance", site / "relaysim_log_distance")
-    info = site / f"relaysim_log_distance-{meta['version']}.dist-info"
-    info.mkdir()
-    (info / "METADATA").write_text(
-        f"Metadata-Version: 2.1\nName: {meta['name']}\nVersion: {meta['version']}\n"
-    )
-    eps = meta["entry-points"]["relaysim.channels"]
-    (info / "entry_points.txt").write_text(
-        "[relaysim.channels]\n" + "".join(f"{k} = {v}\n" for k, v in eps.items())
-    )
+    install_as_distribution(EXAMPLE, "relaysim_log_distance", "relaysim.channels", site)
     monkeypatch.syspath_prepend(str(site))
     monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "cache"))
     registry.refresh()

@@ -7,7 +7,6 @@ import shutil
 import subprocess
 import sys
 import sysconfig
-import tomllib
 import zipfile
 from pathlib import Path
 
@@ -19,7 +18,7 @@ from relaysim.errors import StrategyLoadError, StrategyNotFoundError
 from relaysim.results import load_results
 from relaysim.testing import check_strategy
 
-from .conftest import ROOT, run_cli
+from .conftest import ROOT, install_as_distribution, run_cli
 
 EXAMPLE = ROOT / "examples" / "relaysim-weakest-link"
 
@@ -94,24 +93,8 @@ def test_importing_relaysim_loads_no_strategy():
     assert out.stdout.strip() == "False"
 
 
-def install_as_distribution(target: Path) -> None:
-    """Put the example package on a path with real .dist-info metadata, as pip would, read
-    from its own pyproject.toml (so the docs' package is what is tested)."""
-    meta = tomllib.loads((EXAMPLE / "pyproject.toml").read_text())["project"]
-    shutil.copytree(EXAMPLE / "relaysim_weakest_link", target / "relaysim_weakest_link")
-    info = target / f"relaysim_weakest_link-{meta['version']}.dist-info"
-    info.mkdir()
-    (info / "METADATA").write_text(
-        f"Metadata-Version: 2.1\nName: {meta['name']}\nVersion: {meta['version']}\n"
-    )
-    eps = meta["entry-points"]["relaysim.strategies"]
-    (info / "entry_points.txt").write_text(
-        "[relaysim.strategies]\n" + "".join(f"{k} = {v}\n" for k, v in eps.items())
-    )
-
-
 def test_third_party_package_through_a_real_entry_point(tmp_path, monkeypatch, tiny):
-    install_as_distribution(tmp_path / "site")
+    install_as_distribution(EXAMPLE, "relaysim_weakest_link", "relaysim.strategies", tmp_path / "site")
     monkeypatch.syspath_prepend(str(tmp_path / "site"))
     registry.refresh()
     info = registry.info("weakest-link")
@@ -153,8 +136,20 @@ def test_pip_installed_plugin_is_listed_and_runs(tmp_path, tiny_file):
     assert (tmp_path / "out" / "trace" / "scenario=tiny" / "strategy=weakest-link").is_dir()
 
 
-BUILTINS = {"fixed", "capf", "capf-game", "capf-solar", "policy", "pso", "tabu", "rusa", "ia", "static-best",
-            "learn-static", "learn-track"}
+BUILTINS = {
+    "fixed",
+    "capf",
+    "capf-game",
+    "capf-solar",
+    "policy",
+    "pso",
+    "tabu",
+    "rusa",
+    "ia",
+    "static-best",
+    "learn-static",
+    "learn-track",
+}
 
 LOAD_ALL = """
 import json, sys
