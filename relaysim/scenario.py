@@ -13,7 +13,7 @@ import hashlib
 import json
 import math
 from datetime import UTC, datetime
-from typing import TYPE_CHECKING, Annotated, Any, Literal
+from typing import TYPE_CHECKING, Annotated, Any, ClassVar, Literal
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_serializer, model_validator
@@ -44,6 +44,18 @@ class _Model(BaseModel):
     # loader validates through JSON, where lists are accepted for tuples and ints for floats.
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False, strict=True)
 
+    #: Options added after scenarios were written, left out of the document while at these
+    #: defaults, so every document, and hash, without them stays what it was.
+    left_out_at: ClassVar[dict[str, Any]] = {}
+
+    @model_serializer(mode="wrap")
+    def _defaults_left_out(self, handler: Any) -> dict[str, Any]:
+        out = handler(self)
+        for key, default in self.left_out_at.items():
+            if getattr(self, key) == default:
+                out.pop(key, None)
+        return out
+
 
 class _Path(_Model):
     """What every path kind has: the optional drift of its whole shape, a constant ground velocity
@@ -51,6 +63,7 @@ class _Path(_Model):
     left out of the scenario document, so every document, and hash, without it stays what it was."""
 
     drift_mps: XY | None = None
+    left_out_at: ClassVar[dict[str, Any]] = {"drift_mps": None}
 
     @model_validator(mode="after")
     def _drift_bound(self) -> _Path:
@@ -62,13 +75,6 @@ class _Path(_Model):
                     f"above {MAX_SPEED_MPS:g} m/s"
                 )
         return self
-
-    @model_serializer(mode="wrap")
-    def _absent_drift_left_out(self, handler: Any) -> dict[str, Any]:
-        out = handler(self)
-        if self.drift_mps is None:
-            out.pop("drift_mps", None)
-        return out
 
 
 class CirclePath(_Path):
@@ -181,22 +187,13 @@ class Channel(_Model):
     k_factor_gs_db: KFactorDb = 12.0
     k_factor_air_db: KFactorDb = 15.0
     coherence_time_s: Seconds = 1.0
+    left_out_at: ClassVar[dict[str, Any]] = PROPAGATION_DEFAULTS
 
     @model_validator(mode="after")
     def _one_source(self) -> Channel:
         if self.snr_ref is not None and self.link_budget is not None:
             raise ValueError("give either snr_ref or link_budget, not both")
         return self
-
-    @model_serializer(mode="wrap")
-    def _paper_defaults_left_out(self, handler: Any) -> dict[str, Any]:
-        # The propagation options at their defaults are left out of the document, so a scenario
-        # written before they existed keeps its hashes (one scenario name, one configuration).
-        out = handler(self)
-        for key, default in PROPAGATION_DEFAULTS.items():
-            if getattr(self, key) == default:
-                out.pop(key, None)
-        return out
 
     @property
     def resolved_snr_ref(self) -> float:
