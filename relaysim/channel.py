@@ -30,7 +30,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
@@ -120,8 +120,53 @@ def dz2_at(z: float, node_alt: np.ndarray, out: np.ndarray) -> None:
             out[LinkGeo.HORIZON2 * n + i] = s * s
 
 
+class Law(NamedTuple):
+    """The channel's constants as the per-link kernels read them (:func:`law_of`): taken from
+    the packed parameters once per batch of links, not at every link."""
+
+    paper: bool  # the paper's law (else a table)
+    sphere: bool  # a round Earth
+    cut: bool  # on a round Earth, no signal beyond the radio horizons
+    snr_ref: float
+    d_ref: float
+    alpha: float
+    n_d: int  # a table's distance nodes,
+    n_p: int  # time percentages,
+    n_cells: int  # and index cells
+    d_at: int  # where its (node, 1 / interval) pairs start in the parameters,
+    cell_at: int  # its cell index,
+    table_at: int  # and its SNRs
+
+
+@kernel
+def law_of(chan: np.ndarray) -> Law:
+    """The :class:`Law` of the packed parameters ``chan`` (ChannelParam slots)."""
+    return Law(
+        chan[ChannelParam.MODEL] == PAPER,
+        chan[ChannelParam.SPHERE] != 0.0,
+        chan[ChannelParam.HORIZON_CUT] != 0.0,
+        chan[ChannelParam.SNR_REF],
+        chan[ChannelParam.D_REF],
+        chan[ChannelParam.ALPHA],
+        int(chan[ChannelParam.N_D]),
+        int(chan[ChannelParam.N_P]),
+        int(chan[ChannelParam.N_CELLS]),
+        int(chan[ChannelParam.D_AT]),
+        int(chan[ChannelParam.CELL_AT]),
+        int(chan[ChannelParam.TABLE_AT]),
+    )
+
+
 @kernel
 def table_snr_db(s: float, at_p: float, i: int, chan: np.ndarray) -> tuple[float, float]:
+    """A tabulated model's SNR (dB) of link ``i`` at ground distance ``s`` (m) and fractional
+    position ``at_p`` among the table's time percentages, and its slope in ``s`` (dB/m):
+    :func:`law_table_snr_db` with the law read from ``chan``."""
+    return law_table_snr_db(s, at_p, i, law_of(chan), chan)
+
+
+@kernel
+def law_table_snr_db(s: float, at_p: float, i: int, law: Law, chan: np.ndarray) -> tuple[float, float]:
     """A tabulated model's SNR (dB) of link ``i`` at ground distance ``s`` (m) and fractional
     position ``at_p`` among the table's time percentages (``j + b``: ``b`` of the way from the
     j-th percentage to the next; :meth:`relaysim.channel_models.Table.position`), and its slope in
@@ -129,12 +174,11 @@ def table_snr_db(s: float, at_p: float, i: int, chan: np.ndarray) -> tuple[float
     spaced (a model refines them where its loss bends or jumps): a cell index every ``CELL``
     metres gives the node at or before the cell's start, and a short walk the node before ``s``.
     Beyond the table's last distance: -inf (nothing gets through)."""
-    n_d, n_p = int(chan[ChannelParam.N_D]), int(chan[ChannelParam.N_P])
-    d_at = int(chan[ChannelParam.D_AT])  # (node, 1 / its interval's length) pairs
+    n_d, n_p, d_at = law.n_d, law.n_p, law.d_at  # (node, 1 / its interval's length) pairs
     c = int(s * (1.0 / TABLE_CELL_M))
-    if c >= int(chan[ChannelParam.N_CELLS]):
+    if c >= law.n_cells:
         return -math.inf, 0.0
-    k = int(chan[int(chan[ChannelParam.CELL_AT]) + c])
+    k = int(chan[law.cell_at + c])
     while k < n_d - 2 and chan[d_at + NODE * (k + 1) + TableNode.D] <= s:
         k += 1
     while k > 0 and chan[d_at + NODE * k + TableNode.D] > s:  # s * (1 / cell) rounded into the next cell
@@ -143,7 +187,7 @@ def table_snr_db(s: float, at_p: float, i: int, chan: np.ndarray) -> tuple[float
     a = (s - chan[d_at + NODE * k + TableNode.D]) * inv
     if a >= 1.0:  # past the last node
         return -math.inf, 0.0
-    at = int(chan[ChannelParam.TABLE_AT]) + (i * n_d + k) * n_p
+    at = law.table_at + (i * n_d + k) * n_p
     if n_p > 1:
         j = min(int(at_p), n_p - 2)
         b = at_p - j
@@ -177,24 +221,33 @@ def is_paper_flat(chan: np.ndarray) -> bool:
 def link_mean_snr(
     dx: float, dy: float, i: int, at_p: float, geo: np.ndarray, chan: np.ndarray
 ) -> tuple[float, float]:
+    """(mean SNR, 3-D distance) of link ``i`` with the node ``(dx, dy)`` from the relay:
+    :func:`law_link_mean_snr` with the law read from ``chan``."""
+    return law_link_mean_snr(dx, dy, i, at_p, geo, law_of(chan), chan)
+
+
+@kernel
+def law_link_mean_snr(
+    dx: float, dy: float, i: int, at_p: float, geo: np.ndarray, law: Law, chan: np.ndarray
+) -> tuple[float, float]:
     """(mean SNR, 3-D distance) of link ``i`` with the node ``(dx, dy)`` from the relay, the
     links' geometry ``geo`` (LinkGeo) and, for a tabulated model, the position ``at_p`` among its
     time percentages (the slow variability's; ``chan[ChannelParam.P_MEDIAN]``: the median): the
     channel's one law. A flat Earth's distance is ``sqrt(dx^2 + dy^2 + dz^2)``; a round one's is
     the chord between the two heights over the ground distance ``s = sqrt(dx^2 + dy^2)`` (the
     plane's distances read as distances along the ground), and a link beyond the two radio
-    horizons has no signal (SNR 0)."""
+    horizons has no signal (SNR 0). ``law``: :func:`law_of` ``chan``, read once for many links."""
     s2 = dx * dx + dy * dy
-    if chan[ChannelParam.SPHERE] == 0.0:
+    if not law.sphere:
         d = math.sqrt(s2 + geo[i])
     else:
         n = geo.shape[0] // 3
         d = math.sqrt(geo[i] + geo[LinkGeo.CHORD * n + i] * sin2_half(s2))
-        if s2 > geo[LinkGeo.HORIZON2 * n + i] and chan[ChannelParam.HORIZON_CUT] != 0.0:
+        if s2 > geo[LinkGeo.HORIZON2 * n + i] and law.cut:
             return 0.0, d
-    if chan[ChannelParam.MODEL] == PAPER:
-        return mean_snr(d, chan[ChannelParam.SNR_REF], chan[ChannelParam.D_REF], chan[ChannelParam.ALPHA]), d
-    db, _ = table_snr_db(math.sqrt(s2), at_p, i, chan)
+    if law.paper:
+        return mean_snr(d, law.snr_ref, law.d_ref, law.alpha), d
+    db, _ = law_table_snr_db(math.sqrt(s2), at_p, i, law, chan)
     return math.exp(db * DB), d
 
 
@@ -238,9 +291,10 @@ def link_csi(
         return
     slow = fade.shape[0] > n
     median = params[ChannelParam.P_MEDIAN]
+    law = law_of(params)
     for i in range(n):
         at_p = fade[n + i] if slow else median
-        h, d = link_mean_snr(node_xy[i, 0] - relay_x, node_xy[i, 1] - relay_y, i, at_p, dz2, params)
+        h, d = law_link_mean_snr(node_xy[i, 0] - relay_x, node_xy[i, 1] - relay_y, i, at_p, dz2, law, params)
         d_out[i] = d
         h_out[i] = h * fade[i]
 
@@ -258,6 +312,7 @@ def mean_csi_grid(
     positions: :func:`link_csi` without fading (and a tabulated model's median), over a batch."""
     median = params[ChannelParam.P_MEDIAN]
     paper_flat = is_paper_flat(params)
+    law = law_of(params)
     snr_ref, d_ref, alpha = (
         params[ChannelParam.SNR_REF],
         params[ChannelParam.D_REF],
@@ -275,7 +330,7 @@ def mean_csi_grid(
                     h_out[k, t, i] = mean_snr(d, snr_ref, d_ref, alpha)
                 continue
             for i in range(nodes.shape[1]):
-                h, d = link_mean_snr(nodes[t, i, 0] - x, nodes[t, i, 1] - y, i, median, dz2, params)
+                h, d = law_link_mean_snr(nodes[t, i, 0] - x, nodes[t, i, 1] - y, i, median, dz2, law, params)
                 d_out[k, t, i] = d
                 h_out[k, t, i] = h
 
@@ -297,6 +352,8 @@ def mean_csi_grad(
     sphere = params[ChannelParam.SPHERE] != 0.0
     paper = params[ChannelParam.MODEL] == PAPER
     alpha = params[ChannelParam.ALPHA]
+    median = params[ChannelParam.P_MEDIAN]
+    law = law_of(params)
     n = nodes.shape[1]
     for k in range(q.shape[0]):
         for i in range(n):
@@ -310,7 +367,7 @@ def mean_csi_grad(
                 grad_out[k, i, 0] = c * rx
                 grad_out[k, i, 1] = c * ry
                 continue
-            h, d = link_mean_snr(-rx, -ry, i, params[ChannelParam.P_MEDIAN], dz2, params)
+            h, d = law_link_mean_snr(-rx, -ry, i, median, dz2, law, params)
             h_out[k, i] = h
             s = math.sqrt(rx * rx + ry * ry)
             dh_ds = 0.0
@@ -323,7 +380,7 @@ def mean_csi_grad(
                     )
                     dh_ds = -alpha * h / d * dd_ds
                 else:
-                    _, slope = table_snr_db(s, params[ChannelParam.P_MEDIAN], i, params)
+                    _, slope = law_table_snr_db(s, median, i, law, params)
                     dh_ds = h * DB * slope
             grad_out[k, i, 0] = dh_ds * rx / s if s > 0.0 else 0.0
             grad_out[k, i, 1] = dh_ds * ry / s if s > 0.0 else 0.0
@@ -374,8 +431,9 @@ class FadingStream:
         # Start in the stationary distribution: z ~ CN(0, 1).
         self._z = rng.standard_normal(2) * math.sqrt(0.5)
 
-    def next_block(self, periods: int) -> np.ndarray:
-        out = np.empty(periods)
+    def next_block(self, periods: int, out: np.ndarray | None = None) -> np.ndarray:
+        """The next ``periods`` values of |g|^2, into ``out`` if given (a view will do)."""
+        out = np.empty(periods) if out is None else out
         rician_power_block(
             self._z,
             self._rho,
@@ -400,19 +458,35 @@ def gauss_markov_block(x: float, rho: float, innovations: np.ndarray, out: np.nd
 
 class SlowVariability:
     """The slow time variability of one link under a tabulated model: a standard normal ``u``
-    with correlation ``rho = exp(-Tc / correlation_time)`` between control periods, read as the
+    that takes a new value every ``hold`` control periods (a step; held in between), with
+    correlation ``rho = exp(-step / correlation_time)`` from one step to the next, read as the
     time percentage ``p = 100 Phi(u)`` at which the table is looked up. Like fading, it depends
-    on time only (common random numbers)."""
+    on time only (common random numbers). Step ``m`` covers periods ``m hold .. (m+1) hold - 1``
+    whatever the blocks, which must come in order (as :meth:`relaysim.engine.world.World.draw_block`
+    draws them)."""
 
-    def __init__(self, rng: np.random.Generator, rho: float) -> None:
+    def __init__(self, rng: np.random.Generator, rho: float, hold: int = 1) -> None:
         self._rng = rng
         self._rho = float(rho)
-        self._u = float(rng.standard_normal())  # the stationary distribution
+        self._hold = int(hold)
+        self._u = float(rng.standard_normal())  # step 0's, from the stationary distribution
+        self._step = 0  # the step whose value ``_u`` is
 
-    def next_block(self, periods: int) -> np.ndarray:
-        out = np.empty(periods)
-        self._u = gauss_markov_block(self._u, self._rho, self._rng.standard_normal(periods), out)
-        return out
+    def steps(self, k0: int, periods: int) -> tuple[np.ndarray, np.ndarray]:
+        """(the values of the steps that control periods ``k0 .. k0+periods-1`` span, how many
+        of those periods each covers)."""
+        h = self._hold
+        first, last = k0 // h, (k0 + periods - 1) // h
+        held, before = self._step, self._u
+        if first not in (held, held + 1):
+            raise RuntimeError(f"slow variability: blocks out of order (step {first} after {held})")
+        fresh = np.empty(last - held)  # steps held+1 .. last
+        if fresh.size:
+            self._u = gauss_markov_block(before, self._rho, self._rng.standard_normal(fresh.size), fresh)
+        self._step = last
+        values = np.concatenate(([before], fresh)) if first == held else fresh
+        edges = np.clip(np.arange(first, last + 2) * h, k0, k0 + periods)
+        return values, np.diff(edges)
 
 
 def _as_float(a) -> np.ndarray:

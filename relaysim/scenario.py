@@ -165,6 +165,7 @@ PROPAGATION_DEFAULTS: dict[str, Any] = {
     "model_params": {},
     "earth": None,
     "variability_time_s": 300.0,
+    "variability_step_s": 1.0,
 }
 
 
@@ -179,6 +180,8 @@ class Channel(_Model):
     earth: Literal["flat", "sphere"] | None = None
     #: Correlation time of a tabulated model's slow time variability (docs/model.md).
     variability_time_s: Seconds = 300.0
+    #: How often that slow process takes a new value (held in between; docs/model.md).
+    variability_step_s: Positive = 1.0
     snr_ref: Positive | None = None  # None: 7.84, or computed from link_budget when given
     link_budget: LinkBudget | None = None
     d_ref_m: Positive = 100_000.0

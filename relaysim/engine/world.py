@@ -149,9 +149,10 @@ class World:
         table = self.channel.table
         if table is not None and table.p.size > 1:
             tv = s.channel.variability_time_s
-            rho_slow = 0.0 if tv == 0 else math.exp(-s.control_period_s / tv)
+            hold = max(1, round(s.channel.variability_step_s / s.control_period_s))
+            rho_slow = 0.0 if tv == 0 else math.exp(-hold * s.control_period_s / tv)
             slow = [stream(s.seed, STREAM_SLOW_VARIABILITY, i) for i in range(n)]
-            self.slow = [SlowVariability(rng, rho_slow) for rng in slow]
+            self.slow = [SlowVariability(rng, rho_slow, hold) for rng in slow]
         # CSI estimation error and loss: one stream per link, drawn per block of CSI instants.
         self.err_db, self.loss_p = s.csi.error_db, s.csi.loss_probability
         self.err_rngs = [stream(s.seed, STREAM_CSI_ERROR, i) for i in range(n)] if self.err_db > 0 else None
@@ -298,16 +299,17 @@ class World:
         runs (numpy and the fading kernel release the GIL), with the same results."""
         t = (k0 + np.arange(periods)) * self.dt_us / 1e6  # as the engine computes times
         node_xy = np.ascontiguousarray(np.stack([p.positions(t) for p in self.paths], axis=1))
-        fade = np.stack([f.next_block(periods) for f in self.fading], axis=1)
-        if self.slow:  # a tabulated model's slow variability: where it falls in the table
-            u = np.stack([v.next_block(periods) for v in self.slow], axis=1)
-            fade = np.concatenate([fade, self.channel.table.position(u)], axis=1)
-        fade = np.ascontiguousarray(fade)
+        n = self.n_links
+        fade = np.empty((periods, n + len(self.slow)))
+        for i, f in enumerate(self.fading):
+            f.next_block(periods, fade[:, i])
+        for i, v in enumerate(self.slow):  # a tabulated model's slow variability: where it falls in the table
+            u, counts = v.steps(k0, periods)
+            fade[:, n + i] = np.repeat(self.channel.table.position(u), counts)
         # CSI instants i (at i * csi_period) within [k0, k0 + periods) control periods.
         p_us = self.csi_period_us
         first = -(-k0 * self.dt_us // p_us)
         count = -(-(k0 + periods) * self.dt_us // p_us) - first
-        n = self.n_links
         if self.err_rngs is None:
             gain = np.ones((count, n))
         else:
