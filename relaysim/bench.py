@@ -414,3 +414,40 @@ def time_gym(scenario: str, every: int, steps: int, repeat: int) -> list[float]:
             env.step(action)
         rates.append(steps / (time.perf_counter() - started))
     return rates[1:]  # the first episode may compile
+
+
+def time_gym_vector(
+    scenario: str, every: int, steps: int, repeat: int, n_envs: int, asynchronous: bool
+) -> list[float]:
+    """Environment steps per second, all environments together, of ``n_envs`` copies of
+    ``relaysim/Relay-v0`` in Gymnasium's ``SyncVectorEnv`` (one process, one after the other) or
+    ``AsyncVectorEnv`` (one subprocess each), ``repeat`` times after a warm-up: what an agent's
+    rollouts get (a constant action, no agent)."""
+    import gymnasium
+
+    import relaysim.gym  # noqa: F401 - registers the environment
+
+    periods = every * steps + every  # no episode ends within the timed steps
+
+    def make():
+        return gymnasium.make(
+            "relaysim/Relay-v0",
+            scenario=scenario,
+            decision_every_periods=every,
+            overrides={"duration.control_periods": periods},
+        )
+
+    cls = gymnasium.vector.AsyncVectorEnv if asynchronous else gymnasium.vector.SyncVectorEnv
+    envs = cls([make] * n_envs)
+    try:
+        action = np.zeros(envs.action_space.shape, dtype=np.float32)
+        rates = []
+        for _ in range(repeat + 1):
+            envs.reset(seed=1)
+            started = time.perf_counter()
+            for _ in range(steps):
+                envs.step(action)
+            rates.append(n_envs * steps / (time.perf_counter() - started))
+    finally:
+        envs.close()
+    return rates[1:]

@@ -8,6 +8,7 @@ Every user mistake is a :class:`~relaysim.errors.RelaysimError`; it is printed a
 from __future__ import annotations
 
 import json
+import os
 import statistics
 import sys
 import time
@@ -625,6 +626,38 @@ def channels():
     _plugin_table(registry.CHANNELS, "channel models")
 
 
+@cli.command()
+def envs():
+    """List the Gymnasium benchmark suite (needs the [rl] extra): each environment's id, scenario,
+    step, episode and sizes, for ``gymnasium.make(ID)`` (docs/rl.md)."""
+    try:
+        import relaysim.gym as rgym
+    except ImportError:
+        raise RelaysimError("relaysim envs needs gymnasium: pip install -e '.[rl]'") from None
+    from relaysim.agent import action_size, observation_size
+    from relaysim.loading import find_scenario, load_scenario
+
+    t = Table(title="relaysim's Gymnasium environments (import relaysim.gym; docs/rl.md)")
+    for col in ("id", "scenario", "periods a step", "steps an episode", "reward", "obs", "action"):
+        t.add_column(col, justify="left" if col in ("id", "scenario", "reward") else "right", no_wrap=True)
+    for e in rgym.SUITE:
+        s = load_scenario(find_scenario(e.scenario))
+        periods = e.episode_periods or s.duration.control_periods
+        step_s = e.decision_every_periods * s.control_period_s
+        energy_on = s.energy is not None
+        t.add_row(
+            e.id,
+            e.scenario,
+            f"{e.decision_every_periods:,} ({step_s:g} s)",
+            f"{periods // e.decision_every_periods:,}",
+            e.reward,
+            str(observation_size(len(s.node_ids), energy_on)),
+            str(action_size(energy_on)),
+        )
+    Console(width=max(out.width, 110)).print(t)
+    out.print(f"and {rgym.ENV_ID}: any scenario, every argument yours (docs/rl.md)")
+
+
 def _plugin_table(group, title: str) -> None:
     t = Table(title=f"{title} (entry-point group {group.group})", show_lines=True)
     t.add_column("name", no_wrap=True)
@@ -847,7 +880,7 @@ def _bench_gym(scenario: str, repeat: int) -> None:
         import gymnasium  # noqa: F401
     except ImportError:
         raise RelaysimError("bench --gym needs gymnasium: pip install -e '.[rl]'") from None
-    from relaysim.bench import time_floor, time_gym
+    from relaysim.bench import time_floor, time_gym, time_gym_vector
 
     floor = time_floor(scenario, "fixed", 1_000_000, repeat).median_ns  # a held heading, like an action
     t = Table(title=f"relaysim bench --gym: {scenario}, a constant action, median of {repeat}")
@@ -858,6 +891,17 @@ def _bench_gym(scenario: str, repeat: int) -> None:
         share = every * floor / 1e9 * rate
         t.add_row(str(every), f"{rate:,.0f}", f"{1e6 / rate:,.1f}", f"{rate * every:,.0f}", f"{share:.0%}")
     Console(width=max(out.width, 100)).print(t)
+    n_envs = os.cpu_count() or 2
+    v = Table(title=f"vectorised: {n_envs} environments (one per core), Gymnasium's vector envs")
+    for col in ("decision_every_periods", "vector env", "steps/s (all)", "periods/s (all)", "against one env"):
+        v.add_column(col, justify="right")
+    for every, steps in ((100, 5_000), (1000, 1_000)):  # 1000: the benchmark suite's step
+        one = statistics.median(time_gym(scenario, every, steps, repeat))
+        v.add_row(str(every), "one env", f"{one:,.0f}", f"{one * every:,.0f}", "1.00x")
+        for name, asynchronous in (("SyncVectorEnv", False), ("AsyncVectorEnv", True)):
+            rate = statistics.median(time_gym_vector(scenario, every, steps, repeat, n_envs, asynchronous))
+            v.add_row("", name, f"{rate:,.0f}", f"{rate * every:,.0f}", f"{rate / one:.2f}x")
+    Console(width=max(out.width, 100)).print(v)
     out.print(f"floor: {floor:,.0f} ns per period (fixed's compiled stretch, no SimPy)")
 
 

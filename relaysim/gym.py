@@ -1,7 +1,8 @@
 """A Gymnasium environment of the relay: reinforcement-learning agents as relay strategies.
 
-``import relaysim.gym`` registers ``relaysim/Relay-v0`` (Gymnasium 1.x style; needs the
-``[rl]`` extra)::
+``import relaysim.gym`` registers ``relaysim/Relay-v0`` and the benchmark suite's environments
+(:data:`SUITE`: ``relaysim/PaperS2-v0`` and others, with defaults for learning; ``relaysim envs``
+lists them) (Gymnasium 1.x style; needs the ``[rl]`` extra)::
 
     import gymnasium as gym
     import relaysim.gym  # noqa: F401 - registers relaysim/Relay-v0
@@ -30,6 +31,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -260,10 +262,48 @@ def _act_kernel():
     return act
 
 
+@dataclass(frozen=True, slots=True)
+class SuiteEntry:
+    """One environment of the benchmark suite: a bundled scenario with defaults for learning
+    (docs/rl.md, "The benchmark suite")."""
+
+    id: str
+    scenario: str
+    #: 10-second steps: the relay needs hours to reach its best orbit, and PPO's credit
+    #: assignment reaches about 1 / (1 - gamma) steps (1,000 at gamma 0.999).
+    decision_every_periods: int = 1000
+    #: Periods per episode (2,000 steps of 10 s); None: the scenario's whole duration.
+    episode_periods: int | None = 2_000_000
+    reward: str = "psi"
+
+    @property
+    def kwargs(self) -> dict[str, Any]:
+        """``gymnasium.make``'s keyword arguments for this entry."""
+        overrides = {} if self.episode_periods is None else {"duration.control_periods": self.episode_periods}
+        return {"scenario": self.scenario, "decision_every_periods": self.decision_every_periods,
+                "reward": self.reward, "overrides": overrides}  # fmt: skip
+
+
+#: The benchmark suite: one environment per paper scenario, the solar day, wind and P.528.
+SUITE = (
+    SuiteEntry("relaysim/PaperS1-v0", "paper-s1", episode_periods=None),  # 1,600,000 periods
+    SuiteEntry("relaysim/PaperS2-v0", "paper-s2"),
+    SuiteEntry("relaysim/PaperS3-v0", "paper-s3"),
+    SuiteEntry("relaysim/PaperS2Wind-v0", "paper-s2-wind"),
+    SuiteEntry("relaysim/PaperS2P528-v0", "paper-s2-p528"),
+    SuiteEntry("relaysim/Solar24hSummer-v0", "solar-24h-summer", episode_periods=None),  # one day
+)
+
+
 def register() -> None:
-    """Register ``relaysim/Relay-v0`` (idempotent; done when this module is imported)."""
+    """Register ``relaysim/Relay-v0`` and the suite's environments (idempotent; done when this
+    module is imported). The environments end their episodes themselves (``truncated`` at the
+    scenario's duration), so no time limit is registered."""
     if ENV_ID not in gymnasium.registry:
         gymnasium.register(id=ENV_ID, entry_point="relaysim.gym:RelayEnv")
+    for entry in SUITE:
+        if entry.id not in gymnasium.registry:
+            gymnasium.register(id=entry.id, entry_point="relaysim.gym:RelayEnv", kwargs=entry.kwargs)
 
 
 register()
