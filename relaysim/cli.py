@@ -893,7 +893,8 @@ def _bench_gym(scenario: str, repeat: int) -> None:
     Console(width=max(out.width, 100)).print(t)
     n_envs = os.cpu_count() or 2
     v = Table(title=f"vectorised: {n_envs} environments (one per core), Gymnasium's vector envs")
-    for col in ("decision_every_periods", "vector env", "steps/s (all)", "periods/s (all)", "against one env"):
+    columns = ("decision_every_periods", "vector env", "steps/s (all)", "periods/s (all)", "against one env")
+    for col in columns:
         v.add_column(col, justify="right")
     for every, steps in ((100, 5_000), (1000, 1_000)):  # 1000: the benchmark suite's step
         one = statistics.median(time_gym(scenario, every, steps, repeat))

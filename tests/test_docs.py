@@ -88,11 +88,14 @@ def test_plugins_doc_fused_example_runs_identically_in_both_modes(tmp_path, monk
 def test_rl_doc_example_runs():
     pytest.importorskip("gymnasium")
     code = [b for b in blocks("docs/rl.md", "python") if "gym.make" in b]
-    assert len(code) == 1
+    assert len(code) == 2
     scope: dict = {}
     exec(compile(code[0], "docs/rl.md", "exec"), scope)
     assert scope["obs"].shape == scope["env"].observation_space.shape
     assert scope["info"]["tick"] == 100 and not scope["terminated"]
+    suite: dict = {}
+    exec(compile(code[1], "docs/rl.md", "exec"), suite)  # the benchmark suite's block
+    assert suite["env"].unwrapped.every == 1000 and suite["env"].unwrapped.reward_kind == "flow"
 
 
 def test_plugins_doc_energy_examples_run(tmp_path):

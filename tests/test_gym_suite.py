@@ -103,3 +103,11 @@ def test_toward_centroid_as_a_strategy_flies_to_the_nodes_centroid(tmp_path):
     end = trace[["relay_x_m", "relay_y_m"]].to_numpy()[-20:]  # the last 2,000 s
     assert np.linalg.norm(start - centroid) > 100_000
     assert np.linalg.norm(end - centroid, axis=1).max() < 25_000
+
+
+@pytest.mark.parametrize("asynchronous", [False, True])
+def test_bench_times_gymnasiums_vector_environments(asynchronous):
+    from relaysim.bench import time_gym_vector
+
+    rates = time_gym_vector("default", 10, 20, 2, 2, asynchronous)
+    assert len(rates) == 2 and all(r > 0 and math.isfinite(r) for r in rates)
