@@ -629,7 +629,7 @@ def channels():
 @cli.command()
 def envs():
     """List the Gymnasium benchmark suite (needs the [rl] extra): each environment's id, scenario,
-    step, episode and sizes, for ``gymnasium.make(ID)`` (docs/rl.md)."""
+    step, episode and sizes, for gymnasium.make(ID) (docs/rl.md)."""
     try:
         import relaysim.gym as rgym
     except ImportError:
