@@ -4,7 +4,7 @@ card of how it was made, and compare it with the built-in strategies on paired s
 
     pip install -e '.[rl]'
     pip install torch==2.13.0 stable-baselines3    # or torch's CPU build (docs/rl.md)
-    python examples/train_ppo.py --out ppo-run                     # paper-s2, 150,000 steps
+    python examples/train_ppo.py --out ppo-run                     # paper-s2, 300,000 steps
 
 The settings that learn (docs/rl.md, "Settings that learn"): 10-second steps
 (``decision_every_periods`` 1000, the suite's default), a discount of 0.999 (about 1,000 steps,
@@ -41,7 +41,7 @@ def main(argv: list[str] | None = None) -> int:
     raw = argparse.RawDescriptionHelpFormatter
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=raw)
     parser.add_argument("--env", default="relaysim/PaperS2-v0", help="a suite environment (relaysim envs)")
-    parser.add_argument("--timesteps", type=int, default=150_000, help="environment steps to train for")
+    parser.add_argument("--timesteps", type=int, default=300_000, help="environment steps to train for")
     parser.add_argument("--envs", type=int, default=2, help="parallel environments (one per core)")
     parser.add_argument("--seed", type=int, default=0, help="PPO's seed (the environments start from 1000)")
     parser.add_argument("--gamma", type=float, default=0.999, help="discount factor")
