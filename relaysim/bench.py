@@ -14,6 +14,7 @@ and memory are measured in fresh processes, so they are not mixed with this proc
 
 from __future__ import annotations
 
+import functools
 import os
 import statistics
 import subprocess
@@ -390,21 +391,24 @@ def complexity_report(ns: tuple[int, ...], decisions: int, out_dir: str, out, er
     out.print(f"written: {folder / 'complexity.png'}", soft_wrap=True)
 
 
-def time_gym(scenario: str, every: int, steps: int, repeat: int) -> list[float]:
-    """Environment steps per second of ``relaysim/Relay-v0`` with ``decision_every_periods =
-    every`` (a constant action, the engine's work and the Python of a step; no agent),
-    ``repeat`` times, after a warm-up episode start."""
+def _gym_env(scenario: str, every: int, steps: int):
+    """``relaysim/Relay-v0`` on ``scenario`` at ``every`` periods a step, long enough that no
+    episode ends within ``steps`` timed steps."""
     import gymnasium
 
     import relaysim.gym  # noqa: F401 - registers the environment
 
-    periods = every * steps + every
-    env = gymnasium.make(
+    return gymnasium.make(
         "relaysim/Relay-v0",
         scenario=scenario,
         decision_every_periods=every,
-        overrides={"duration.control_periods": periods},
-    ).unwrapped  # the bare environment: what an agent's vectorised wrappers call
+        overrides={"duration.control_periods": every * steps + every},
+    )
+
+
+def _steps_per_second(env, n_envs: int, steps: int, repeat: int) -> list[float]:
+    """Steps per second of ``env`` (one environment or a vector of ``n_envs``) under a constant
+    action, ``repeat`` times after a warm-up episode (which may compile)."""
     action = np.zeros(env.action_space.shape or (1,), dtype=np.float32)
     rates = []
     for _ in range(repeat + 1):
@@ -412,8 +416,16 @@ def time_gym(scenario: str, every: int, steps: int, repeat: int) -> list[float]:
         started = time.perf_counter()
         for _ in range(steps):
             env.step(action)
-        rates.append(steps / (time.perf_counter() - started))
-    return rates[1:]  # the first episode may compile
+        rates.append(n_envs * steps / (time.perf_counter() - started))
+    return rates[1:]
+
+
+def time_gym(scenario: str, every: int, steps: int, repeat: int) -> list[float]:
+    """Environment steps per second of ``relaysim/Relay-v0`` with ``decision_every_periods =
+    every`` (a constant action, the engine's work and the Python of a step; no agent),
+    ``repeat`` times, after a warm-up episode start."""
+    env = _gym_env(scenario, every, steps).unwrapped  # the bare environment: what wrappers call
+    return _steps_per_second(env, 1, steps, repeat)
 
 
 def time_gym_vector(
@@ -425,29 +437,9 @@ def time_gym_vector(
     rollouts get (a constant action, no agent)."""
     import gymnasium
 
-    import relaysim.gym  # noqa: F401 - registers the environment
-
-    periods = every * steps + every  # no episode ends within the timed steps
-
-    def make():
-        return gymnasium.make(
-            "relaysim/Relay-v0",
-            scenario=scenario,
-            decision_every_periods=every,
-            overrides={"duration.control_periods": periods},
-        )
-
     cls = gymnasium.vector.AsyncVectorEnv if asynchronous else gymnasium.vector.SyncVectorEnv
-    envs = cls([make] * n_envs)
+    envs = cls([functools.partial(_gym_env, scenario, every, steps)] * n_envs)
     try:
-        action = np.zeros(envs.action_space.shape, dtype=np.float32)
-        rates = []
-        for _ in range(repeat + 1):
-            envs.reset(seed=1)
-            started = time.perf_counter()
-            for _ in range(steps):
-                envs.step(action)
-            rates.append(n_envs * steps / (time.perf_counter() - started))
+        return _steps_per_second(envs, n_envs, steps, repeat)
     finally:
         envs.close()
-    return rates[1:]

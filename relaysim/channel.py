@@ -313,11 +313,7 @@ def mean_csi_grid(
     median = params[ChannelParam.P_MEDIAN]
     paper_flat = is_paper_flat(params)
     law = law_of(params)
-    snr_ref, d_ref, alpha = (
-        params[ChannelParam.SNR_REF],
-        params[ChannelParam.D_REF],
-        params[ChannelParam.ALPHA],
-    )
+    snr_ref, d_ref, alpha = law.snr_ref, law.d_ref, law.alpha
     for k in range(q.shape[0]):
         x, y = q[k, 0], q[k, 1]
         for t in range(nodes.shape[0]):
@@ -349,19 +345,17 @@ def mean_csi_grad(
     law, ``d^2 = |r|^2 + dz^2`` and ``dh/dq = -alpha h / d^2 * r`` (from ``h = snr_ref
     d_ref^alpha (d^2)^(-alpha/2)``); otherwise ``dh/dq = dh/ds r / s`` with ``s = |r|`` the ground
     distance (a round Earth's chord, or a table's slope; 0 beyond the horizon)."""
-    sphere = params[ChannelParam.SPHERE] != 0.0
-    paper = params[ChannelParam.MODEL] == PAPER
-    alpha = params[ChannelParam.ALPHA]
-    median = params[ChannelParam.P_MEDIAN]
     law = law_of(params)
+    paper, alpha = law.paper, law.alpha
+    median = params[ChannelParam.P_MEDIAN]
     n = nodes.shape[1]
     for k in range(q.shape[0]):
         for i in range(n):
             rx = q[k, 0] - nodes[k, i, 0]
             ry = q[k, 1] - nodes[k, i, 1]
-            if paper and not sphere:
+            if paper and not law.sphere:
                 d2 = rx * rx + ry * ry + dz2[i]
-                h = mean_snr(math.sqrt(d2), params[ChannelParam.SNR_REF], params[ChannelParam.D_REF], alpha)
+                h = mean_snr(math.sqrt(d2), law.snr_ref, law.d_ref, alpha)
                 h_out[k, i] = h
                 c = -alpha * (h / d2)
                 grad_out[k, i, 0] = c * rx

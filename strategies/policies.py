@@ -14,7 +14,7 @@ import zlib
 
 import numpy as np
 
-from relaysim.agent import observation_parts
+from relaysim.agent import action_size, observation_parts, observation_size
 
 #: Circle once the centroid is this near (a fraction of the observation's position scale, the
 #: range limit D: 0.02 of 300 km is 6 km).
@@ -25,10 +25,14 @@ GAIN = 2.0
 
 
 def _parts(obs) -> tuple[dict[str, np.ndarray], int]:
+    """The observation's parts and the action's size, the number of links and whether the energy
+    model is on found from the observation's length (relaysim.agent.observation_size)."""
     v = np.asarray(obs, dtype=np.float64)
-    energy_on = (v.size - 2) % 5 != 0  # 5 (n+1) + 2 values, + 6 with the energy model
-    n_links = (v.size - 2 - 6 * energy_on) // 5
-    return observation_parts(v, n_links, energy_on), 3 if energy_on else 1
+    for energy_on in (False, True):
+        for n_links in range(1, v.size):
+            if observation_size(n_links, energy_on) == v.size:
+                return observation_parts(v, n_links, energy_on), action_size(energy_on)
+    raise ValueError(f"no observation of relaysim's has {v.size} values")
 
 
 def toward_centroid(obs) -> np.ndarray:
