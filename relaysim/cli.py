@@ -209,6 +209,19 @@ def _channel_model(overrides, channel_model) -> tuple[tuple[str, ...], tuple[str
     return (*overrides, f"channel.model={json.dumps(channel_model)}"), (channel_model,)
 
 
+def _live_server_options(f):
+    f = click.option(
+        "--port", type=click.IntRange(0, 65535), default=0, show_default=True,
+        help="Port of the live view's page (0: any free one).",
+    )(f)  # fmt: skip
+    f = click.option(
+        "--host", default="127.0.0.1", show_default=True, metavar="ADDRESS",
+        help="Address the live view listens on; anything but 127.0.0.1 shows the run to the network "
+        "(docs/security.md).",
+    )(f)  # fmt: skip
+    return f
+
+
 @cli.command()
 @click.argument("scenario", required=False, metavar="[SCENARIO]")
 @click.option("--strategy", "-s", metavar="NAME", help="Strategy to run (default: the scenario's).")
@@ -221,15 +234,30 @@ def _channel_model(overrides, channel_model) -> tuple[tuple[str, ...], tuple[str
     help="auto (default): fused when the strategy has a compiled kernel; event: SimPy every period.",
 )
 @click.option("--quiet", "-q", is_flag=True, help="No progress bar and no summary table.")
+@click.option(
+    "--live",
+    is_flag=True,
+    help="Watch the run in a browser: serves a local page (its URL is printed) that draws it as it "
+    "happens, with pause and pace controls; the page stays until Ctrl-C. Needs relaysim[live].",
+)
+@click.option(
+    "--pace",
+    type=click.FloatRange(min=0, min_open=True),
+    metavar="X",
+    help="Run at X simulated seconds a wall second (with or without --live); default: as fast as possible.",
+)
+@_live_server_options
 @_policy_options
-def run(scenario, strategy, seed, overrides, channel_model, out_dir, mode, quiet, policy_fn, policy_model):
+def run(
+    scenario, strategy, seed, overrides, channel_model, out_dir, mode, quiet, live, pace, host, port,
+    policy_fn, policy_model,
+):  # fmt: skip
     """Run one strategy on a scenario and write the results.
 
     SCENARIO is a YAML file or the name of a bundled scenario (default, paper-s1, paper-s2,
     paper-s2-migrating, paper-s2-p528, paper-s2-weighted, paper-s2-wind, paper-s3, solar-24h-summer,
     solar-24h-winter, solar-24h-winter-wind); without it the bundled default runs.
     """
-    from relaysim.engine import simulate
     from relaysim.loading import find_scenario
 
     path = find_scenario(scenario)
@@ -237,9 +265,64 @@ def run(scenario, strategy, seed, overrides, channel_model, out_dir, mode, quiet
     s, note = _load_named(path, overrides, ((strategy,) if strategy else ()) + imports)
     options = _options([strategy or s.strategy], policy_fn, policy_model).get(strategy or s.strategy)
     total = s.duration.control_periods
+    sinks, clock, view = _live_view(s, strategy or s.strategy, live, pace, host, port)
     started = time.perf_counter()
+    try:
+        result = _run_one(s, strategy, seed, mode, out_dir, options, quiet, total, started, sinks, clock)
+    except BaseException:
+        if view is not None:
+            view.close()
+        raise
+    if not quiet:
+        _print_summary(result, path)
+        if note:
+            err.print(note, highlight=False, markup=False, soft_wrap=True)
+    if view is not None:
+        _linger(view)
+
+
+def _live_view(s, strategy: str, live: bool, pace, host: str, port: int):
+    """(sinks, clock, view) for a run: the live view's server started when ``--live``, a clock
+    when ``--pace`` or ``--live``, nothing otherwise."""
+    from relaysim.engine.frames import Clock
+
+    if not live:
+        return [], (None if pace is None else Clock(pace)), None
+    from relaysim.channel_models import build_channel
+    from relaysim.live import LiveView, hello_for
+
+    clock = Clock(pace)
+    hello = hello_for(s, build_channel(s), [strategy], f"{s.name} / {strategy} / seed {s.seed}")
+    view = LiveView(hello, clock, host=host, port=port)
+    url = view.start()
+    err.print(f"live view: {url}", highlight=False, markup=False, soft_wrap=True)
+    return [view], clock, view
+
+
+def _linger(view) -> None:
+    """Keep the live view's page until Ctrl-C, once the run is over."""
+    err.print(
+        f"live view: the run is over; its page stays at {view.url} until Ctrl-C",
+        highlight=False,
+        markup=False,
+        soft_wrap=True,
+    )
+    try:
+        while True:
+            time.sleep(3600)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        view.close()
+
+
+def _run_one(s, strategy, seed, mode, out_dir, options, quiet, total, started, sinks, clock):
+    """One run, with the progress bar unless ``quiet``."""
+    from relaysim.engine import simulate
+
+    live = {"sinks": sinks, "clock": clock}
     if quiet:
-        result = simulate(s, strategy=strategy, seed=seed, mode=mode, out_dir=out_dir, options=options)
+        return simulate(s, strategy=strategy, seed=seed, mode=mode, out_dir=out_dir, options=options, **live)
     else:
         columns = (
             TextColumn("[bold]{task.description}"),
@@ -257,7 +340,7 @@ def run(scenario, strategy, seed, overrides, channel_model, out_dir, mode, quiet
                 rate = f"{done / elapsed / 1e3:,.0f} k/s" if elapsed > 0 and done else ""
                 bar.update(task, completed=done, rate=rate)
 
-            result = simulate(
+            return simulate(
                 s,
                 strategy=strategy,
                 seed=seed,
@@ -265,11 +348,8 @@ def run(scenario, strategy, seed, overrides, channel_model, out_dir, mode, quiet
                 out_dir=out_dir,
                 progress=progress,
                 options=options,
+                **live,
             )
-    if not quiet:
-        _print_summary(result, path)
-        if note:
-            err.print(note, highlight=False, markup=False, soft_wrap=True)
 
 
 def _counted(reasons) -> str:

@@ -231,17 +231,22 @@ def trace_columns(energy_on: bool, wind_on: bool = False) -> tuple[str, ...]:
 
 
 class LinkColumn(Layout):
-    """Public: the columns of one link's recorded row."""
+    """Public: the columns of one link's recorded row: the rows of ``links`` in
+    :data:`LINK_RECORD`, then where the link's node was when the period started (for a replay,
+    ``relaysim view``)."""
 
     csi = auto()
     csi_reported = auto()
     rate_bps = auto()
     distance_m = auto()
     csi_age_s = auto()
+    node_x_m = auto()
+    node_y_m = auto()
 
 
-#: The ``links`` row each :class:`LinkColumn` is recorded from, in column order (plain ints:
-#: compiled code indexes this tuple in a loop, which needs one element type).
+#: The ``links`` row each of the first :class:`LinkColumn` is recorded from, in column order
+#: (plain ints: compiled code indexes this tuple in a loop, which needs one element type); the
+#: node's position follows them.
 LINK_RECORD = tuple(
     int(r) for r in (LinkRow.H_TRUE, LinkField.csi, LinkRow.RATE_TRUE, LinkRow.D_TRUE, LinkRow.AGE)
 )

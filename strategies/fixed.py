@@ -167,6 +167,11 @@ class FixedCruise(KernelStrategy):
         p[Param.STATION_SUM] = p[Param.DECISIONS] = 0.0
         return p
 
+    def view_target(self) -> tuple[float, float] | None:
+        """The orbit's centre, which the live view draws (docs/plugins.md); None before a run."""
+        p = getattr(self, "_params", None)
+        return None if p is None else (float(p[Param.CX]), float(p[Param.CY]))
+
     def summary(self) -> dict[str, float]:
         """``station_error_m``: the mean over the run's decisions of the distance from the orbit
         circle (the transit to the orbit included; nan before a run)."""

@@ -129,3 +129,21 @@ def test_unaligned_csi_period(tiny_dict, tmp_path):
     s = scenario(tiny_dict, "csi.period_s=0.015", "csi.allow_unaligned_period=true")
     _, r = run(s, tmp_path)
     assert r.links.csi_age_s.max() <= 0.015 + 1e-9 and r.links.csi_age_s.max() > 0
+
+
+@pytest.mark.parametrize("mode", ["event", "fused"])
+def test_the_links_table_carries_each_node_where_it_was_when_the_period_started(tmp_path, mode):
+    # paper-s2's m1 flies a 60 km x 41.8072 km rectangle centred on (380, 40) km clockwise at
+    # 80 m/s from phase 0, the lower left corner (350000, 40000 - 20903.6): up the west side.
+    from relaysim.loading import find_scenario, load_scenario
+
+    overrides = ["duration.control_periods=1001", "record.every_periods=100"]
+    s = load_scenario(find_scenario("paper-s2"), overrides)
+    simulate(s, strategy="fixed", mode=mode, out_dir=tmp_path)
+    links = pd.read_parquet(tmp_path / "links")
+    gs, m1 = links[links.link == 0], links[links.link == 1].set_index("tick")
+    assert (gs.node_x_m == 0).all() and (gs.node_y_m == 0).all()
+    for tick in (0, 100, 1000):
+        t = tick * 0.01
+        assert m1.node_x_m[tick] == pytest.approx(350_000.0)
+        assert m1.node_y_m[tick] == pytest.approx(40_000.0 - 20_903.6 + 80.0 * t)

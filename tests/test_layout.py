@@ -55,7 +55,7 @@ FROZEN = {
         "altitude_m", "speed_mps", "climb_mps", "bank_deg", "speed_cmd_mps", "climb_cmd_mps", "soc",
         "solar_w", "electrical_w", "sun_elevation_deg",
     ),
-    LinkColumn: ("csi", "csi_reported", "rate_bps", "distance_m", "csi_age_s"),
+    LinkColumn: ("csi", "csi_reported", "rate_bps", "distance_m", "csi_age_s", "node_x_m", "node_y_m"),
     # A trained policy depends on these whole (its observation and action sizes are checked,
     # their order cannot be): nothing may be appended either (test below).
     ObsPart: ("csi_db", "position", "rate", "age", "heading", "energy"),
@@ -136,7 +136,7 @@ def test_blocks_follow_one_another_without_overlap():
     assert int(min(LinkRow)) == LinkField.end()
     rows = sorted([int(m) for m in LinkField] + [int(m) for m in LinkRow])
     assert rows == list(range(LINK_ROWS))
-    assert len(LINK_RECORD) == len(LinkColumn)
+    assert len(LINK_RECORD) + 2 == len(LinkColumn)  # then the node position
     assert set(LINK_RECORD) <= set(rows)
 
 

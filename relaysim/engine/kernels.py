@@ -20,6 +20,7 @@ from relaysim.layout import (
     LINK_RECORD,
     VEH_CMD,
     CmdField,
+    LinkColumn,
     LinkField,
     LinkRow,
     OwnField,
@@ -296,12 +297,14 @@ def record_row(
     planned: float,
     flow: float,
     fair: float,
+    node_xy: np.ndarray,
     trace_row: np.ndarray,
     link_rows: np.ndarray,
 ) -> None:
     """Write the record of the period just decided: ``trace_row``'s :class:`~relaysim.layout.TraceBase`
     columns (the relay position is where the period started, the heading the one it flew) and
-    ``link_rows`` (links x :class:`~relaysim.layout.LinkColumn`, from the rows ``LINK_RECORD``)."""
+    ``link_rows`` (links x :class:`~relaysim.layout.LinkColumn`, from the rows ``LINK_RECORD``
+    and the nodes' positions ``node_xy`` at the period's start)."""
     L = links
     sum_h, sum_rate = row_sums(links)
     trace_row[TraceBase.tick] = tick
@@ -317,3 +320,5 @@ def record_row(
     for i in range(L.shape[1]):
         for c in range(len(LINK_RECORD)):
             link_rows[i, c] = L[LINK_RECORD[c], i]
+        link_rows[i, LinkColumn.node_x_m] = node_xy[i, 0]
+        link_rows[i, LinkColumn.node_y_m] = node_xy[i, 1]

@@ -171,7 +171,18 @@ def after_decision(st, tick, dx, dy, decided):
     if tick % st.every == 0 or lost:  # the period the relay was lost is always recorded
         r = st.rows
         row = st.trace_out[r]
-        record_row(tick, t_s, st.relay, st.links, psi, flow, fair, row, st.links_out[r])
+        record_row(
+            tick,
+            t_s,
+            st.relay,
+            st.links,
+            psi,
+            flow,
+            fair,
+            st.node_block[tick - st.block_start],
+            row,
+            st.links_out[r],
+        )
         if st.energy_on:
             record_energy(st.veh, row, ENERGY_AT)
         if st.wind_on:

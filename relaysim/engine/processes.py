@@ -35,6 +35,7 @@ from simpy.events import Event
 
 from relaysim.compiled import bind
 from relaysim.engine import period
+from relaysim.engine.frames import Frames
 from relaysim.engine.state import (
     INVALID_HEADING,
     RELAY_LOST,
@@ -43,6 +44,7 @@ from relaysim.engine.state import (
     set_recording,
     set_replan,
     stretch_result,
+    totals,
 )
 from relaysim.engine.world import BLOCK_PERIODS, World
 from relaysim.errors import PLUGIN_ERRORS, StrategyRuntimeError
@@ -289,6 +291,7 @@ def control(
     keys: tuple[str, ...] | None,
     strategy_name: str,
     pause: Pause | None = None,
+    frames: Frames | None = None,
 ):
     """The control process: plan stretches around the events that need Python and run them
     with ``runner`` (:class:`PythonDecisions`, or the compiled ``run_stretch``). ``keys``: the
@@ -296,7 +299,9 @@ def control(
     info columns start at the first decision (rows recorded before it get NaN there), so that a
     run in which the strategy never decides has none in either mode. With a ``pause``, it
     also stops every ``pause.every`` periods, where a decision would be taken (after the tick's
-    CSI phase and deliveries, before its control), until :meth:`Pause.resume`."""
+    CSI phase and deliveries, before its control), until :meth:`Pause.resume`. With
+    ``frames`` (relaysim.engine.frames), it stops at the same place at each frame's tick and
+    publishes the run's state there."""
     st = world.state
     dt_us = world.dt_us
     every = world.scenario.record.every_periods
@@ -323,6 +328,8 @@ def control(
     def start_columns(new_keys: tuple[str, ...]) -> None:
         nonlocal keys
         keys = new_keys
+        if frames is not None:
+            frames.keys = new_keys
         recorder.start_columns(new_keys)
         for trace, links in held:
             recorder.append(trace, links, ())
@@ -347,12 +354,18 @@ def control(
         while k < periods:
             if pause is not None and k == pause.next and skip_csi:
                 yield pause.wait(k)
+            if frames is not None:
+                frames.next = max(frames.next, k)
+                if k == frames.next and skip_csi:
+                    frames.publish(k, _sums(st))
             now = k * dt_us
             limit = min(periods, world.block_end, k + (cap - 1) * every)
             k_end, csi_at_end = limit, False
             candidates = [deliveries.due[0]] if deliveries.due else []
             if pause is not None:  # like a delivery due on that tick: its CSI phase, then stop
                 candidates.append(pause.next * dt_us)
+            if frames is not None:  # the same
+                candidates.append(frames.next * dt_us)
             if latency_us:
                 first = -(-(k + skip_csi) // on_tick_every) * on_tick_every
                 candidates.append(first * dt_us + latency_us)
@@ -378,6 +391,8 @@ def control(
             flush(rows)
             if status == RELAY_LOST:  # the run ends here; what was recorded is kept
                 world.periods_done = world.lost_after = k_stop + 1
+                if frames is not None:
+                    frames.publish(k_stop + 1, _sums(st), last=True)
                 return
             if status:
                 raise invalid_heading(strategy_name, k_stop, fail_dx, fail_dy)
@@ -391,6 +406,8 @@ def control(
             k, skip_csi = k_stop, csi_at_end
             yield At(env, k * dt_us - now, CONTROL if csi_at_end else CSI)
         world.periods_done = periods
+        if frames is not None:
+            frames.publish(periods, _sums(st), last=True)
     finally:
         if pause is not None and not pause.reached.triggered:  # the end: nothing more to wait for
             pause.reached.succeed(world.periods_done)
@@ -398,6 +415,12 @@ def control(
             keys = ()
             for trace, links in held:
                 recorder.append(trace, links, ())
+
+
+def _sums(st) -> tuple[float, float, float]:
+    """The run's psi, flow and fair sums so far (for a frame's means)."""
+    achieved, _, flow, fair = totals(st)
+    return achieved, flow, fair
 
 
 def replan(world: World, tick: int, strategy_name: str) -> None:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -20,6 +20,7 @@ from relaysim.compiled import bind
 from relaysim.energy import EnergyModel
 from relaysim.engine import processes as P
 from relaysim.engine.decision import bind_decision
+from relaysim.engine.frames import Clock, Frames, Sink
 from relaysim.engine.period import run_stretch
 from relaysim.engine.state import set_recording, set_replan, totals
 from relaysim.engine.world import (
@@ -169,10 +170,14 @@ def simulate(
     progress: Callable[[int], None] | None = None,
     run_id: str | None = None,
     options: dict[str, Any] | None = None,
+    sinks: Sequence[Sink] = (),
+    clock: Clock | None = None,
 ) -> RunResult:
     """Run ``strategy`` (default: the scenario's) on ``scenario`` and write the results.
     ``options``: the strategy's command-line-only parameters (``--policy``), recorded in the
-    summary as ``strategy_options``.
+    summary as ``strategy_options``. ``sinks`` take frames of the run as it goes (the live view,
+    relaysim.live) and ``clock`` paces and pauses it (relaysim.engine.frames); neither changes
+    the results.
 
     Raises a :class:`~relaysim.errors.RelaysimError` subclass for anything the user can fix;
     a run that fails part-way leaves its recorded chunks readable and its manifest ``failed``.
@@ -182,7 +187,15 @@ def simulate(
     origin = registry.info(s.strategy)
     instance = registry.create(s.strategy, s.params_for(s.strategy), options)
     return simulate_with(
-        instance, s, out_dir=out_dir, progress=progress, origin=origin, run_id=run_id, options=options
+        instance,
+        s,
+        out_dir=out_dir,
+        progress=progress,
+        origin=origin,
+        run_id=run_id,
+        options=options,
+        sinks=sinks,
+        clock=clock,
     )
 
 
@@ -195,9 +208,11 @@ def simulate_with(
     origin: registry.StrategyInfo | None = None,
     run_id: str | None = None,
     options: dict[str, Any] | None = None,
+    sinks: Sequence[Sink] = (),
+    clock: Clock | None = None,
 ) -> RunResult:
     """Run an already built strategy object on ``s`` (the scenario's strategy name is only
-    used when ``origin`` is given)."""
+    used when ``origin`` is given); ``sinks`` and ``clock`` as :func:`simulate`'s."""
     if origin is None:
         cls = type(strat)
         name = str(getattr(strat, "name", cls.__name__))
@@ -257,7 +272,10 @@ def simulate_with(
             runner = bind(run_stretch, world.state, 0, 0, False, False)
         else:
             runner = P.PythonDecisions(world, strat, name)
-        _run_events(s, world, runner, keys, name, rec, progress)
+        frames = None
+        if sinks or clock is not None:
+            frames = Frames(world, list(sinks), clock or Clock(), strat)
+        _run_events(s, world, runner, keys, name, rec, progress, frames)
     except BaseException as exc:
         rec.fail(exc)
         raise
@@ -425,13 +443,15 @@ def build_world(s: Scenario, strat, name: str, mode: str) -> tuple[World, tuple[
     return world, tuple(fused.info)
 
 
-def _run_events(s: Scenario, world: World, runner, keys, name: str, rec: Recorder, progress) -> None:
+def _run_events(
+    s: Scenario, world: World, runner, keys, name: str, rec: Recorder, progress, frames: Frames | None = None
+) -> None:
     env = simpy.Environment()
     periods = s.duration.control_periods
     # One helper thread draws the next block of positions and fading while a block runs.
     with ThreadPoolExecutor(1, thread_name_prefix="relaysim-motion") as pool:
         env.process(P.motion(env, world, periods, progress, pool if periods > BLOCK_PERIODS else None))
-        ctrl = env.process(P.control(env, world, runner, periods, rec, keys, name))
+        ctrl = env.process(P.control(env, world, runner, periods, rec, keys, name, frames=frames))
         env.run(until=ctrl)
     if progress is not None:
         progress(periods)

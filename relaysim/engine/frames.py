@@ -1,0 +1,220 @@
+"""Frames: the run's latest state, published to sinks at a bounded rate, and the run's pace.
+
+The Parquet recorder is the run's one sink of record; a :class:`Sink` here (the live view,
+:mod:`relaysim.live`) is another, fed a :class:`dict` frame of the latest state now and then. The
+control process (:func:`relaysim.engine.processes.control`) stops its stretches at
+:attr:`Frames.next`, as it does for a Gymnasium step (after that tick's CSI phase, before its
+control) and calls :meth:`Frames.publish` there. Stopping a stretch changes nothing in the
+results: a stretch may end at any tick (a CSI delivery ends them too), so a run gives the same
+trace with frames as without.
+
+Frames are spaced in simulated time: every ``pace / FRAME_HZ`` simulated seconds when paced
+(``--pace``: simulated seconds per wall second), else as far apart as lets about
+:data:`FRAME_HZ` of them happen each wall second (measured as the run goes). At a frame the run
+sleeps as long as its pace asks, and waits while a sink has paused it (:class:`Clock`).
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from typing import Any, Protocol
+
+from relaysim.layout import LinkRow, OwnField, RelaySlot
+
+#: Frames a wall second, at most (the page draws at the screen's rate, so more would be lost).
+FRAME_HZ = 20.0
+
+#: The first frames' spacing (control periods), before the run's speed is known.
+FIRST_SPACING = 200
+
+
+class Sink(Protocol):
+    """Something that takes the run's frames (the live view). ``publish`` must not block: keep
+    the latest frame and return."""
+
+    def publish(self, frame: dict[str, Any]) -> None: ...
+
+
+class Clock:
+    """The run's pace and pause, shared between the run (which reads them at each frame) and a
+    sink's controls (which set them from another thread). ``pace``: simulated seconds per wall
+    second, None: as fast as possible."""
+
+    def __init__(self, pace: float | None = None) -> None:
+        if pace is not None and not (math.isfinite(pace) and pace > 0):
+            raise ValueError(f"pace must be a positive number of simulated seconds a wall second, got {pace}")
+        self._pace = pace
+        self._running = threading.Event()
+        self._running.set()
+        self._changed = threading.Event()
+        self.stopped = False  # the run is over (a sink may say so)
+
+    @property
+    def pace(self) -> float | None:
+        return self._pace
+
+    @pace.setter
+    def pace(self, value: float | None) -> None:
+        if value is not None and not (math.isfinite(value) and value > 0):
+            raise ValueError(f"pace must be positive, got {value}")
+        self._pace = value
+        self._changed.set()
+
+    @property
+    def paused(self) -> bool:
+        return not self._running.is_set()
+
+    def pause(self) -> None:
+        self._running.clear()
+        self._changed.set()
+
+    def resume(self) -> None:
+        self._running.set()
+        self._changed.set()
+
+    def wait_running(self) -> float:
+        """Block while paused; the wall seconds spent waiting."""
+        if self._running.is_set():
+            return 0.0
+        started = time.perf_counter()
+        self._running.wait()
+        return time.perf_counter() - started
+
+    def sleep(self, seconds: float) -> None:
+        """Sleep ``seconds`` of wall time, or less if the pace or pause changes meanwhile."""
+        self._changed.clear()
+        if seconds > 0:
+            self._changed.wait(seconds)
+
+
+class Frames:
+    """Where and how often the control process publishes frames (see the module docstring)."""
+
+    def __init__(self, world, sinks: list[Sink], clock: Clock, strategy=None) -> None:
+        self.world, self.sinks, self.clock = world, list(sinks), clock
+        self.strategy = strategy
+        #: The strategy's info keys, once known (the control process sets them).
+        self.keys: tuple[str, ...] | None = None
+        self.next = 0
+        self.dt_s = world.dt_s
+        self._spacing = FIRST_SPACING
+        self._anchor: tuple[float, float, float | None] | None = None  # (wall, sim, pace) of the pace's start
+        self._last: tuple[float, int] | None = None  # (wall, tick) of the previous frame
+        self._sums = (0.0, 0.0, 0.0, 0)  # psi, flow, fair sums and the tick at the previous frame
+
+    def publish(self, k: int, sums: tuple[float, float, float], last: bool = False) -> None:
+        """The pace's sleep, then the frame at tick ``k`` (``sums``: the run's psi, flow and fair
+        sums so far) to every sink, then the pause's wait (``last``: the run's last frame, after
+        its last period: no pause), and the next frame's tick."""
+        now = time.perf_counter()
+        frame = self.frame(k, sums, now)
+        frame["done"] = last
+        clock = self.clock
+        pace = clock.pace
+        t = k * self.dt_s
+        if self._anchor is None or self._anchor[2] != pace:
+            self._anchor = (now, t, pace)
+        if pace is not None:  # the run's end comes at its pace too
+            wall0, t0, _ = self._anchor
+            clock.sleep(wall0 + (t - t0) / pace - time.perf_counter())
+        for sink in self.sinks:
+            sink.publish(frame)
+        if last:
+            return
+        if clock.wait_running():  # paused: the pace starts again from here
+            self._anchor = None
+        if clock.pace != pace:
+            self._anchor = None
+        self.next = k + self.spacing(k, time.perf_counter())
+
+    def spacing(self, k: int, now: float) -> int:
+        """Control periods to the next frame."""
+        pace = self.clock.pace
+        if pace is not None:
+            return max(1, round(pace / FRAME_HZ / self.dt_s))
+        if self._last is not None:
+            wall, tick = self._last
+            if now > wall and k > tick:  # aim at FRAME_HZ frames a wall second at the speed just seen
+                want = (k - tick) / (now - wall) / FRAME_HZ
+                self._spacing = max(1, min(round(want), 4 * self._spacing))
+        self._last = (now, k)
+        return self._spacing
+
+    def frame(self, k: int, sums: tuple[float, float, float], now: float) -> dict[str, Any]:
+        """The run's state at tick ``k`` as plain numbers (JSON-ready): the relay, the nodes
+        where they are, each link's rate, and psi, flow and fair averaged since the last frame."""
+        w = self.world
+        r, links, veh = w.relay, w.links, w.veh
+        b = w.block
+        j = min(max(k - b.start, 0), len(b.node_xy) - 1)
+        nodes = b.node_xy[j].tolist() if len(b.node_xy) else []
+        psi_sum, flow_sum, fair_sum, k0 = self._sums
+        n = max(1, k - k0)
+        means = [(sums[0] - psi_sum) / n, (sums[1] - flow_sum) / n, (sums[2] - fair_sum) / n]
+        self._sums = (*sums, k)
+        relay: dict[str, Any] = {
+            "x": float(r[RelaySlot.X]),
+            "y": float(r[RelaySlot.Y]),
+            "heading_deg": math.degrees(math.atan2(r[RelaySlot.HY], r[RelaySlot.HX])),
+            "rates": [_number(v) for v in links[LinkRow.RATE_TRUE]],
+            "psi": _number(means[0]),
+            "flow": _number(means[1]),
+            "fair": _number(means[2]),
+            "altitude_m": _number(veh[OwnField.altitude_m]),
+            "target": self.target_now(),
+        }
+        if w.energy_on:
+            relay["soc"] = _number(veh[OwnField.soc])
+            relay["solar_w"] = _number(veh[OwnField.solar_w])
+        if w.wind_on:
+            relay["wind_mps"] = _number(math.hypot(veh[OwnField.wind_east_mps], veh[OwnField.wind_north_mps]))
+        pace = None
+        if self._last is not None and now > self._last[0] and k > self._last[1]:
+            pace = (k - self._last[1]) * self.dt_s / (now - self._last[0])
+        return {
+            "type": "frame",
+            "tick": k,
+            "t": k * self.dt_s,
+            "pace": pace,
+            "paused": self.clock.paused,
+            "nodes": nodes,
+            "relays": [relay],
+        }
+
+    def target_now(self) -> list[float] | None:
+        """The strategy's target or orbit centre, if it says (:data:`TARGET_KEYS`)."""
+        t = target_of(self.strategy, self.keys, self.world.info)
+        if t is None:
+            return None
+        x, y = float(t[0]), float(t[1])
+        return [x, y] if math.isfinite(x) and math.isfinite(y) else None
+
+
+def _number(v) -> float | None:
+    """A float for JSON: None for nan and infinities."""
+    v = float(v)
+    return v if math.isfinite(v) else None
+
+
+#: Info keys a strategy names its target or orbit centre with, in order of preference.
+TARGET_KEYS = (("target_x_m", "target_y_m"), ("center_x_m", "center_y_m"))
+
+
+def target_of(strategy, keys, info) -> tuple[float, float] | None:
+    """What the view draws as the strategy's target or orbit centre: the strategy's
+    ``view_target()`` when it has one (docs/plugins.md), else its latest info values
+    ``target_x_m``/``target_y_m`` (or ``center_x_m``/``center_y_m``), else None."""
+    method = getattr(strategy, "view_target", None)
+    if callable(method):
+        try:
+            return method()
+        except Exception:  # a drawing aid must never stop a run
+            return None
+    if keys is None:
+        return None
+    for kx, ky in TARGET_KEYS:
+        if kx in keys and ky in keys and len(info) == len(keys):
+            return info[keys.index(kx)], info[keys.index(ky)]
+    return None
