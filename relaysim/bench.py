@@ -443,3 +443,54 @@ def time_gym_vector(
         return _steps_per_second(envs, n_envs, steps, repeat)
     finally:
         envs.close()
+
+
+def time_live(scenario: str, periods: int, rounds: int, every: int, progress=None) -> dict[str, list[float]]:
+    """Nanoseconds per period of fused capf (whole runs) without the live view and with it
+    (its server started, a websocket client reading every frame, no pacing), ``rounds`` times
+    each, alternating (issue 21's overhead)."""
+    import asyncio
+    import threading
+
+    import websockets
+
+    from relaysim.channel_models import build_channel
+    from relaysim.engine.frames import Clock
+    from relaysim.live import LiveView, hello_for
+
+    s = load_scenario(
+        find_scenario(scenario), [f"duration.control_periods={periods}", f"record.every_periods={every}"]
+    )
+    out: dict[str, list[float]] = {"without --live": [], "with --live (a tab reading)": []}
+    with tempfile.TemporaryDirectory() as tmp:
+        simulate(s, strategy="capf", mode="fused", out_dir=tmp)  # warm
+        for _ in range(rounds):
+            r = simulate(s, strategy="capf", mode="fused", out_dir=tmp)
+            out["without --live"].append(r.wall_s / r.periods * 1e9)
+            clock = Clock()
+            view = LiveView(hello_for(s, build_channel(s), ["capf"], "bench"), clock)
+            url = view.start()
+            stop = threading.Event()
+
+            async def tab(url=url, stop=stop):
+                async with websockets.connect(
+                    url.replace("http://", "ws://") + "stream", max_size=None
+                ) as ws:
+                    while not stop.is_set():
+                        try:
+                            await asyncio.wait_for(ws.recv(), 0.2)
+                        except TimeoutError:
+                            continue
+
+            reader = threading.Thread(target=lambda tab=tab: asyncio.run(tab()))
+            reader.start()
+            try:
+                r = simulate(s, strategy="capf", mode="fused", out_dir=tmp, sinks=[view], clock=clock)
+            finally:
+                stop.set()
+                reader.join(10)
+                view.close()
+            out["with --live (a tab reading)"].append(r.wall_s / r.periods * 1e9)
+            if progress is not None:
+                progress()
+    return out

@@ -844,6 +844,12 @@ def _plugin_table(group, title: str) -> None:
     help="Also time fused capf on paper-s2 under the paper's law, on a round Earth, and under P.528.",
 )
 @click.option(
+    "--live",
+    is_flag=True,
+    help="Also time fused capf on paper-s2 with the live view serving a tab, and without it "
+    "(needs relaysim[live]).",
+)
+@click.option(
     "--reference/--no-reference",
     default=True,
     show_default=True,
@@ -866,6 +872,7 @@ def bench(
     energy,
     wind,
     propagation,
+    live,
     reference,
 ):
     """Time the control loop: ns per control period, event and fused mode, the floor, and fused
@@ -936,6 +943,8 @@ def bench(
         _bench_wind(10 * periods, repeat, every)
     if propagation:
         _bench_propagation(10 * periods, repeat, every)
+    if live:
+        _bench_live(10 * periods, repeat, every)
     if full:
         _bench_full(scenario, tuple(name for name, _, fused, _ in rows if fused is not None), repeat)
     if startup:
@@ -1118,20 +1127,46 @@ def _bench_cases(title: str, cases, periods: int, repeat: int, every: int, ratio
     case) pairs) to the first case."""
     from relaysim.bench import time_cases
 
+    def timed(scenario, rounds, advance):
+        return time_cases(scenario, cases, periods, rounds, every, advance)
+
+    _bench_table(title, timed, periods, repeat, ratios, caption)
+
+
+def _bench_live(periods: int, repeat: int, every: int) -> None:
+    """The live view's cost: fused capf on paper-s2 with it (a tab reading) and without."""
+    from relaysim.bench import time_live
+    from relaysim.live import require_websockets
+
+    require_websockets()
+
+    def timed(scenario, rounds, advance):
+        return time_live(scenario, periods, rounds, every, advance)
+
+    _bench_table(
+        "live view", timed, periods, repeat,
+        ratios=(("with / without", "with --live (a tab reading)"),),
+        caption="with / without: target <= 1.1x (issue 21); ratios from this one run",
+    )  # fmt: skip
+
+
+def _bench_table(title: str, timed, periods: int, repeat: int, ratios, caption: str) -> None:
+    """Run ``timed(scenario, rounds, advance)`` (label -> ns per period samples, the first label
+    the reference) under a progress bar; print the medians and ``ratios`` to the first."""
     scenario = "paper-s2"
     rounds = max(repeat, 5)
     with Progress(TextColumn(title), BarColumn(), MofNCompleteColumn(), console=err, transient=True) as bar:
         task = bar.add_task("", total=rounds)
-        ns = time_cases(scenario, cases, periods, rounds, every, lambda: bar.advance(task))
+        ns = timed(scenario, rounds, lambda: bar.advance(task))
     med = {k: statistics.median(v) for k, v in ns.items()}
     heading = f"{title}: capf fused on {scenario}, {periods:,} periods, median of {rounds}, alternating"
     t = Table(title=heading)
     t.caption = caption
     t.add_column("")
     t.add_column("fused ns", justify="right")
-    for label, _ in cases:
+    for label in ns:
         t.add_row(label, f"{med[label]:,.0f}")
-    first = med[cases[0][0]]
+    first = med[next(iter(ns))]
     for label, case in ratios:
         t.add_row(label, f"{med[case] / first:.2f}x")
     Console(width=max(out.width, 100)).print(t)
@@ -1213,6 +1248,97 @@ def report(results, out_dir, baseline, metric):
 
     page = build_report(results, out_dir, baseline, metric)
     out.print(f"report: {escaped(page)}", soft_wrap=True, markup=False, highlight=False)
+
+
+@cli.command()
+@click.argument("results", metavar="RESULTS", default="results")
+@click.option(
+    "--scenario", metavar="NAME", help="The scenario to replay (needed when the results hold several)."
+)
+@click.option(
+    "--strategy",
+    "-s",
+    "strategies",
+    multiple=True,
+    metavar="NAME",
+    help="A strategy to draw (repeatable; default: every strategy run with that seed), side by side.",
+)
+@click.option("--seed", type=click.IntRange(min=0), help="The paired seed (default: the smallest there).")
+@click.option(
+    "--pace",
+    type=click.FloatRange(min=0, min_open=True),
+    metavar="X",
+    help="Simulated seconds a wall second (default: the whole run in about a minute).",
+)
+@_live_server_options
+@click.option(
+    "--screenshot",
+    metavar="PNG",
+    help="Play the replay in a headless Chromium, save the page as PNG when it ends, and exit.",
+)
+def view(results, scenario, strategies, seed, pace, host, port, screenshot):
+    """Replay finished runs from a results folder in the live view's page.
+
+    Draws one relay per strategy on one map (a paired seed: the same mission UAVs), with their
+    psi, flow and fair over time; the page's controls pause it and set its pace. Stays until
+    Ctrl-C. Needs relaysim[live].
+    """
+    from relaysim.channel_models import build_channel
+    from relaysim.engine.frames import Clock
+    from relaysim.live import LiveView, hello_for, require_websockets
+    from relaysim.replay import Player, load_replay
+
+    require_websockets()
+    r = load_replay(results, scenario, strategies, seed)
+    if r.nodes is None:
+        err.print(
+            "note: these results have no node positions (record.links off, or written before "
+            "relaysim recorded them): the map shows the relays only",
+            highlight=False,
+            markup=False,
+            soft_wrap=True,
+        )
+    s = r.scenario
+    title = f"{s.name} / {', '.join(r.strategies)} / seed {r.seed} (replay)"
+    clock = Clock(pace if screenshot is None else None)
+    live = LiveView(hello_for(s, build_channel(s), r.strategies, title), clock, host=host, port=port)
+    url = live.start()
+    player = Player(r, live, clock)
+    if screenshot is not None:
+        player.default_pace = max(float(r.times[-1] - r.times[0]) / 3.0, 1e-9)  # three seconds
+    player.start()
+    try:
+        if screenshot is not None:
+            _screenshot(url, player, screenshot)
+            return
+        err.print(
+            f"live view (replay): {url}  (Ctrl-C to stop)", highlight=False, markup=False, soft_wrap=True
+        )
+        while True:
+            time.sleep(3600)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        player.stop()
+        live.close()
+
+
+def _screenshot(url: str, player, png: str) -> None:
+    """The page at ``url`` once ``player`` has finished, as ``png``, from a headless Chromium."""
+    from relaysim.devtools import Browser
+
+    with Browser() as b:
+        b.open(url)
+        if not player.finished.wait(120) or not b.wait_for(
+            "window.relaysim.done && window.relaysim.drawn > 0"
+        ):
+            raise RelaysimError("the replay did not finish drawing within two minutes")
+        time.sleep(0.5)  # the last frame's drawing
+        try:
+            b.screenshot(png)
+        except OSError as exc:
+            raise RelaysimError(f"cannot write {png}: {exc}") from None
+    out.print(f"screenshot: {escaped(png)}", soft_wrap=True, markup=False, highlight=False)
 
 
 @cli.group(invoke_without_command=True)

@@ -258,9 +258,9 @@ def hello_for(scenario, channel, labels: list[str], title: str) -> dict[str, Any
     if channel.sphere:
         horizon = float(horizon_m(s.relay.altitude_m) + horizon_m(gs.altitude_m))
     range_m = channel.range_m
-    series = ["psi", "flow", "fair", "altitude_m"]
-    if s.energy is not None:
-        series += ["soc", "solar_w"]
+    series = ["psi", "flow", "fair"]
+    if s.energy is not None:  # (without it the altitude is the scenario's, constant)
+        series += ["altitude_m", "soc", "solar_w"]
     if s.wind is not None:
         series += ["wind_mps"]
     return {

@@ -266,3 +266,79 @@ def test_the_page_draws_the_relay_in_a_real_headless_browser(served, tmp_path):
         assert all(abs(a - b) <= 3 for a, b in zip(rgba[:3], [0x1F, 0x5F, 0xBF], strict=True)), rgba
         assert rgba[3] == 255
         assert b.evaluate("document.getElementById('state').textContent") in ("running", "finished")
+
+
+@pytest.fixture(scope="module")
+def compared(tmp_path_factory):
+    """fixed and capf on paper-s2, seed 1, 2,000 periods recorded every 100."""
+    out = tmp_path_factory.mktemp("compared")
+    s = paper_s2(2000, "record.every_periods=100")
+    for name in ("fixed", "capf"):
+        simulate(s, strategy=name, out_dir=out)
+    return out
+
+
+def test_a_replay_draws_each_strategy_from_its_trace_and_the_nodes_from_the_links(compared):
+    from relaysim.replay import load_replay
+
+    r = load_replay(compared)
+    assert r.strategies == ["capf", "fixed"] and r.seed == 1
+    assert r.ticks.tolist() == list(range(0, 2000, 100))
+    trace = pd.read_parquet(compared / "trace")
+    clock = Clock()
+    f = r.frame(5, clock, None, False, since=2)  # rows 3, 4 and 5: ticks 300, 400, 500
+    for relay, name in zip(f["relays"], r.strategies, strict=True):
+        t = trace[trace.strategy == name].set_index("tick")
+        assert relay["x"] == t.relay_x_m[500] and relay["y"] == t.relay_y_m[500]
+        assert relay["psi"] == pytest.approx(t.throughput_bps[[300, 400, 500]].mean())
+        assert relay["flow"] == pytest.approx(t.flow_bps[[300, 400, 500]].mean())
+    # m1 at 5 s: (350000, 19096.4 + 80 * 5) (paper-s2.yaml), as the links table recorded it.
+    assert f["nodes"][1] == pytest.approx([350_000.0, 19_496.4]) and f["t"] == pytest.approx(5.0)
+
+
+def test_a_replay_plays_to_its_end_at_its_pace(compared):
+    from relaysim.replay import Player, load_replay
+
+    r = load_replay(compared, strategies=["fixed"])
+    sink = Keep()
+    player = Player(r, sink, Clock(pace=100.0))  # 19 s simulated: about 0.2 s
+    player.start()
+    assert player.finished.wait(10)
+    ticks = [f["tick"] for f in sink.frames]
+    assert ticks == sorted(ticks) and ticks[-1] == 1900 and sink.frames[-1]["done"]
+    assert len(sink.frames[-1]["relays"]) == 1
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--scenario", "nope"], "no runs of scenario 'nope' here; there are: paper-s2"),
+        (["--seed", "7"], "no runs of 'paper-s2' with seed 7; seeds: [1]"),
+        (["-s", "pso"], "no runs of pso on 'paper-s2'; there are: capf, fixed"),
+    ],
+)
+def test_a_replay_of_what_is_not_there_is_one_line(compared, args, message):
+    r = subprocess.run(
+        [sys.executable, "-m", "relaysim", "view", str(compared), *args], capture_output=True, text=True
+    )
+    assert r.returncode == 1 and r.stderr.strip() == f"error: {message}"
+
+
+@pytest.mark.skipif(BROWSER is None, reason="no Chromium installed")
+def test_view_screenshot_writes_the_page_as_a_png(compared, tmp_path):
+    png = tmp_path / "view.png"
+    r = subprocess.run(
+        [sys.executable, "-m", "relaysim", "view", str(compared), "--screenshot", str(png)],
+        capture_output=True, text=True, timeout=180,
+    )  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    data = png.read_bytes()
+    assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 20_000
+
+
+def test_the_live_bench_times_both_cases():
+    from relaysim.bench import time_live
+
+    ns = time_live("paper-s2", 20_000, 1, 100)
+    assert list(ns) == ["without --live", "with --live (a tab reading)"]
+    assert all(len(v) == 1 and v[0] > 0 for v in ns.values())
