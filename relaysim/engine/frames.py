@@ -19,7 +19,7 @@ from __future__ import annotations
 import math
 import threading
 import time
-from typing import Any, Protocol
+from typing import Any, NamedTuple, Protocol
 
 from relaysim.layout import LinkRow, OwnField, RelaySlot
 
@@ -28,6 +28,23 @@ FRAME_HZ = 20.0
 
 #: The first frames' spacing (control periods), before the run's speed is known.
 FIRST_SPACING = 200
+
+
+class Sums(NamedTuple):
+    """The run's sums so far of the metrics a frame shows (means since the previous frame)."""
+
+    psi: float
+    flow: float
+    fair: float
+
+
+class _Mark(NamedTuple):
+    """Where a pace started (wall and simulated seconds, and the pace), or the previous frame
+    (its wall time and tick, in ``sim``)."""
+
+    wall: float
+    sim: float
+    pace: float | None = None
 
 
 class Sink(Protocol):
@@ -100,11 +117,11 @@ class Frames:
         self.next = 0
         self.dt_s = world.dt_s
         self._spacing = FIRST_SPACING
-        self._anchor: tuple[float, float, float | None] | None = None  # (wall, sim, pace) of the pace's start
-        self._last: tuple[float, int] | None = None  # (wall, tick) of the previous frame
-        self._sums = (0.0, 0.0, 0.0, 0)  # psi, flow, fair sums and the tick at the previous frame
+        self._anchor: _Mark | None = None  # where the current pace started
+        self._last: _Mark | None = None  # the previous frame (its tick in sim)
+        self._sums, self._sums_at = Sums(0.0, 0.0, 0.0), 0  # at the previous frame, and its tick
 
-    def publish(self, k: int, sums: tuple[float, float, float], last: bool = False) -> None:
+    def publish(self, k: int, sums: Sums, last: bool = False) -> None:
         """The pace's sleep, then the frame at tick ``k`` (``sums``: the run's psi, flow and fair
         sums so far) to every sink, then the pause's wait (``last``: the run's last frame, after
         its last period: no pause), and the next frame's tick."""
@@ -114,11 +131,11 @@ class Frames:
         clock = self.clock
         pace = clock.pace
         t = k * self.dt_s
-        if self._anchor is None or self._anchor[2] != pace:
-            self._anchor = (now, t, pace)
+        if self._anchor is None or self._anchor.pace != pace:
+            self._anchor = _Mark(now, t, pace)
         if pace is not None:  # the run's end comes at its pace too
-            wall0, t0, _ = self._anchor
-            clock.sleep(wall0 + (t - t0) / pace - time.perf_counter())
+            a = self._anchor
+            clock.sleep(a.wall + (t - a.sim) / pace - time.perf_counter())
         for sink in self.sinks:
             sink.publish(frame)
         if last:
@@ -135,14 +152,14 @@ class Frames:
         if pace is not None:
             return max(1, round(pace / FRAME_HZ / self.dt_s))
         if self._last is not None:
-            wall, tick = self._last
+            wall, tick, _ = self._last
             if now > wall and k > tick:  # aim at FRAME_HZ frames a wall second at the speed just seen
                 want = (k - tick) / (now - wall) / FRAME_HZ
                 self._spacing = max(1, min(round(want), 4 * self._spacing))
-        self._last = (now, k)
+        self._last = _Mark(now, k)
         return self._spacing
 
-    def frame(self, k: int, sums: tuple[float, float, float], now: float) -> dict[str, Any]:
+    def frame(self, k: int, sums: Sums, now: float) -> dict[str, Any]:
         """The run's state at tick ``k`` as plain numbers (JSON-ready): the relay, the nodes
         where they are, each link's rate, and psi, flow and fair averaged since the last frame."""
         w = self.world
@@ -150,18 +167,17 @@ class Frames:
         b = w.block
         j = min(max(k - b.start, 0), len(b.node_xy) - 1)
         nodes = b.node_xy[j].tolist() if len(b.node_xy) else []
-        psi_sum, flow_sum, fair_sum, k0 = self._sums
-        n = max(1, k - k0)
-        means = [(sums[0] - psi_sum) / n, (sums[1] - flow_sum) / n, (sums[2] - fair_sum) / n]
-        self._sums = (*sums, k)
+        before, n = self._sums, max(1, k - self._sums_at)
+        means = Sums(*((now_sum - was) / n for now_sum, was in zip(sums, before, strict=True)))
+        self._sums, self._sums_at = sums, k
         relay: dict[str, Any] = {
             "x": float(r[RelaySlot.X]),
             "y": float(r[RelaySlot.Y]),
             "heading_deg": math.degrees(math.atan2(r[RelaySlot.HY], r[RelaySlot.HX])),
             "rates": [_number(v) for v in links[LinkRow.RATE_TRUE]],
-            "psi": _number(means[0]),
-            "flow": _number(means[1]),
-            "fair": _number(means[2]),
+            "psi": _number(means.psi),
+            "flow": _number(means.flow),
+            "fair": _number(means.fair),
             "altitude_m": _number(veh[OwnField.altitude_m]),
             "target": self.target_now(),
         }
@@ -171,8 +187,8 @@ class Frames:
         if w.wind_on:
             relay["wind_mps"] = _number(math.hypot(veh[OwnField.wind_east_mps], veh[OwnField.wind_north_mps]))
         pace = None
-        if self._last is not None and now > self._last[0] and k > self._last[1]:
-            pace = (k - self._last[1]) * self.dt_s / (now - self._last[0])
+        if self._last is not None and now > self._last.wall and k > self._last.sim:
+            pace = (k - self._last.sim) * self.dt_s / (now - self._last.wall)
         return {
             "type": "frame",
             "tick": k,
@@ -188,7 +204,10 @@ class Frames:
         t = target_of(self.strategy, self.keys, self.world.info)
         if t is None:
             return None
-        x, y = float(t[0]), float(t[1])
+        try:
+            x, y = map(float, t)
+        except (TypeError, ValueError):  # not a pair of numbers: nothing to draw
+            return None
         return [x, y] if math.isfinite(x) and math.isfinite(y) else None
 
 

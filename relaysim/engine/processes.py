@@ -35,7 +35,7 @@ from simpy.events import Event
 
 from relaysim.compiled import bind
 from relaysim.engine import period
-from relaysim.engine.frames import Frames
+from relaysim.engine.frames import Frames, Sums
 from relaysim.engine.state import (
     INVALID_HEADING,
     RELAY_LOST,
@@ -417,10 +417,10 @@ def control(
                 recorder.append(trace, links, ())
 
 
-def _sums(st) -> tuple[float, float, float]:
+def _sums(st) -> Sums:
     """The run's psi, flow and fair sums so far (for a frame's means)."""
     achieved, _, flow, fair = totals(st)
-    return achieved, flow, fair
+    return Sums(achieved, flow, fair)
 
 
 def replan(world: World, tick: int, strategy_name: str) -> None:
