@@ -209,6 +209,16 @@ def _channel_model(overrides, channel_model) -> tuple[tuple[str, ...], tuple[str
     return (*overrides, f"channel.model={json.dumps(channel_model)}"), (channel_model,)
 
 
+def _pace(ctx, param, value):
+    """``--pace``: a number of simulated seconds a wall second within the clock's range."""
+    from relaysim.engine.frames import check_pace
+
+    try:
+        return check_pace(value)
+    except ValueError as exc:
+        raise click.BadParameter(str(exc)) from None
+
+
 def _live_server_options(f):
     f = click.option(
         "--port", type=click.IntRange(0, 65535), default=0, show_default=True,
@@ -242,7 +252,8 @@ def _live_server_options(f):
 )
 @click.option(
     "--pace",
-    type=click.FloatRange(min=0, min_open=True),
+    type=float,
+    callback=_pace,
     metavar="X",
     help="Run at X simulated seconds a wall second (with or without --live); default: as fast as possible.",
 )
@@ -1266,7 +1277,8 @@ def report(results, out_dir, baseline, metric):
 @click.option("--seed", type=click.IntRange(min=0), help="The paired seed (default: the smallest there).")
 @click.option(
     "--pace",
-    type=click.FloatRange(min=0, min_open=True),
+    type=float,
+    callback=_pace,
     metavar="X",
     help="Simulated seconds a wall second (default: the whole run in about a minute).",
 )

@@ -27,17 +27,22 @@ from http import HTTPStatus
 from importlib import resources
 from typing import Any
 
-from relaysim.engine.frames import FRAME_HZ, Clock
+from relaysim.engine.frames import FRAME_HZ, Clock, check_pace
 from relaysim.errors import RelaysimError
 
-#: Frames kept for a tab that opens late; beyond it every other one is dropped.
-HISTORY = 4000
+#: Frames kept for a tab that opens late; beyond it every other one is dropped (so the first
+#: message stays well under websockets' default 1 MiB limit for a notebook's client).
+HISTORY = 1500
 
 #: The page's files, by path.
 PAGES = {"/": "index.html", "/index.html": "index.html", "/view.js": "view.js", "/view.css": "view.css"}
 
 #: Where the page's data comes from.
 STREAM = "/stream"
+
+#: Addresses that are this machine, and the names a browser reaches them by.
+LOOPBACK = ("127.0.0.1", "::1", "localhost")
+LOOPBACK_NAMES = ("127.0.0.1", "::1", "localhost")
 
 _log = logging.getLogger("relaysim.live")
 _log.addHandler(logging.NullHandler())
@@ -152,6 +157,7 @@ class LiveView:
             process_request=self._http,
             logger=_log,
             max_size=2**16,
+            close_timeout=1,
         ) as server:
             sock = next(iter(server.sockets))
             host, port = sock.getsockname()[:2]
@@ -166,6 +172,9 @@ class LiveView:
         from websockets.http11 import Response
 
         path = request.path.split("?", 1)[0]
+        refused = self._foreign(request)
+        if refused:
+            return connection.respond(HTTPStatus.FORBIDDEN, refused + "\n")
         if path == STREAM:
             return None
         name = PAGES.get(path)
@@ -182,6 +191,19 @@ class LiveView:
         )
         return Response(HTTPStatus.OK.value, HTTPStatus.OK.phrase, headers, body)
 
+    def _foreign(self, request) -> str:
+        """Why a request from elsewhere is refused, or "" (docs/security.md): bound to loopback,
+        the server answers only requests addressed to loopback (no DNS rebinding); a browser's
+        websocket must come from the page's own origin (no other web site may read or steer
+        the run). A client that is not a browser sends no Origin and is let in."""
+        host = request.headers.get("Host", "")
+        if self.host in LOOPBACK and host.rsplit(":", 1)[0].strip("[]") not in LOOPBACK_NAMES:
+            return "this page answers only requests to 127.0.0.1 or localhost"
+        origin = request.headers.get("Origin")
+        if origin is not None and origin.partition("://")[2] != host:
+            return "this stream is for the page served here only"
+        return ""
+
     async def _handler(self, ws) -> None:
         from websockets.exceptions import ConnectionClosed
 
@@ -192,7 +214,8 @@ class LiveView:
         try:
             with self._lock:
                 history = list(self._history)
-            await ws.send(json.dumps({**self.hello, "type": "hello", "history": history}, allow_nan=False))
+            hello = {**self.hello, "type": "hello", "pace": self.clock.pace, "history": history}
+            await ws.send(json.dumps(hello, allow_nan=False))
             sent = -1
             while True:
                 with self._lock:
@@ -216,6 +239,8 @@ class LiveView:
             controls.cancel()
             self._wakers.discard(waker)
             self.clients -= 1
+            if self.clients == 0 and self.clock.paused:  # nobody is left to resume it
+                self.clock.resume()
 
     async def _controls(self, ws) -> None:
         """The tab's commands: ``{"cmd": "pause"}``, ``"resume"``, ``{"cmd": "pace", "value":
@@ -233,11 +258,8 @@ class LiveView:
                     elif cmd == "resume":
                         self.clock.resume()
                     elif cmd == "pace":
-                        value = msg.get("value")
-                        pace = None if value is None else float(value)
-                        if pace is None or (math.isfinite(pace) and pace > 0):
-                            self.clock.pace = pace
-                except (ValueError, TypeError):
+                        self.clock.pace = check_pace(msg.get("value"))
+                except (ValueError, TypeError):  # not a command, or a pace out of range: ignored
                     continue
         except ConnectionClosed:
             return

@@ -25,8 +25,8 @@ from relaysim.errors import ResultsError
 from relaysim.layout import TraceBase, TraceEnergy, TraceWind
 from relaysim.results import read_table, results_folder
 
-#: A replay at its default pace lasts this many wall seconds.
-DEFAULT_WALL_S = 60.0
+#: A replay at its default pace lasts this many wall seconds; "as fast as possible", this many.
+DEFAULT_WALL_S, FASTEST_WALL_S = 60.0, 5.0
 
 #: Trace columns a frame reads, by the frame's name for them (those a run lacks are left out).
 SERIES = {
@@ -75,6 +75,7 @@ class Replay:
             "t": float(self.times[i]),
             "pace": pace,
             "paused": clock.paused,
+            "pace_set": clock.pace,
             "nodes": [] if self.nodes is None else self.nodes[i].tolist(),
             "relays": relays,
             "done": done,
@@ -186,12 +187,14 @@ def load_replay(path, scenario: str | None = None, strategies=(), seed: int | No
 
 class Player:
     """Plays a :class:`Replay` into a sink (the live view) in a thread, at ``clock.pace``
-    simulated seconds a wall second (None: the default, the whole run in about a minute)."""
+    simulated seconds a wall second (None, "as fast as possible": the whole run in five
+    seconds); before any pace is set, the whole run in about a minute."""
 
     def __init__(self, replay: Replay, sink, clock: Clock) -> None:
         self.replay, self.sink, self.clock = replay, sink, clock
         span = float(replay.times[-1] - replay.times[0]) if len(replay.times) else 0.0
         self.default_pace = max(span / DEFAULT_WALL_S, 1e-9)
+        self.fastest_pace = max(span / FASTEST_WALL_S, 1e-9)
         self.finished = threading.Event()
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._play, name="relaysim-replay", daemon=True)
@@ -209,9 +212,15 @@ class Player:
         cursor = float(times[0])
         last = time.perf_counter()
         i_sent = -1
+        first_pace = clock.pace
         while not self._stop.is_set():
             now = time.perf_counter()
-            pace = clock.pace or self.default_pace
+            if clock.pace is None:
+                pace = (
+                    self.default_pace if first_pace is None and not clock.pace_changed else self.fastest_pace
+                )
+            else:
+                pace = clock.pace
             if not clock.paused:
                 cursor += (now - last) * pace
             last = now

@@ -84,11 +84,64 @@ def test_a_paced_run_takes_at_least_its_simulated_time_over_its_pace(tmp_path):
     assert [f["tick"] for f in sink.frames[:4]] == [0, 50, 100, 150]
 
 
-def test_a_bad_pace_is_refused():
-    with pytest.raises(ValueError, match="pace"):
-        Clock(pace=0.0)
-    with pytest.raises(ValueError, match="pace"):
-        Clock(pace=float("nan"))
+@pytest.mark.parametrize("pace", [0.0, -1.0, float("nan"), float("inf"), 1e-12, 1e308, "abc", True])
+def test_a_bad_pace_is_refused(pace):
+    with pytest.raises(ValueError, match="pace must be a number"):
+        Clock(pace=pace)
+    clock = Clock(pace=10.0)
+    with pytest.raises(ValueError, match="pace must be a number"):
+        clock.pace = pace
+    assert clock.pace == 10.0
+
+
+def test_a_pause_shows_in_the_frames_and_a_fresh_frame_follows_the_resume(tmp_path):
+    s = paper_s2(20_000)
+    clock = Clock()
+    seen = []
+
+    class Pauser:
+        def publish(self, frame):
+            seen.append(frame)
+            if len(seen) == 3:
+                clock.pause()
+                threading.Timer(0.3, clock.resume).start()
+
+    simulate(s, strategy="fixed", mode="fused", out_dir=tmp_path, sinks=[Pauser()], clock=clock)
+    paused = [i for i, f in enumerate(seen) if f["paused"]]
+    assert paused == [3]  # the frame again, saying so, before the run waits
+    assert seen[3]["tick"] == seen[2]["tick"] == seen[4]["tick"] and not seen[4]["paused"]  # resumed
+    assert seen[-1]["done"] and seen[-1]["tick"] == 20_000
+
+
+def test_a_target_that_is_not_a_pair_of_floats_draws_nothing():
+    from relaysim.engine.frames import Frames
+
+    class Odd:
+        def __init__(self, target):
+            self.target = target
+
+        def view_target(self):
+            return self.target
+
+    class W:
+        dt_s, info = 0.01, []
+
+    for bad in [(10**400, 0), (1.0,), "xy", None, (float("nan"), 0.0)]:
+        assert Frames(W(), [], Clock(), Odd(bad)).target_now() is None
+    assert Frames(W(), [], Clock(), Odd((1, 2))).target_now() == [1.0, 2.0]
+
+
+def test_the_first_message_stays_small_however_long_the_run():
+    s = paper_s2(100)
+    from relaysim.channel_models import build_channel
+
+    view = LiveView(hello_for(s, build_channel(s), ["capf"], "t"), Clock())
+    frame = {"type": "frame", "tick": 0, "t": 0.0, "nodes": [[350000.123, -18185.25]] * 4,
+             "relays": [{"x": 149469.6130425058, "y": 870.0639992968529, "rates": [2.0] * 4,
+                         "psi": 7.1759375, "flow": 2.258125, "fair": 2.1215625}]}  # fmt: skip
+    for k in range(20_000):
+        view.publish({**frame, "tick": k})
+    assert len(json.dumps({**view.hello, "history": view._history})) < 2**20 // 2
 
 
 @pytest.fixture
@@ -150,9 +203,12 @@ def test_frames_arrive_in_time_order_and_pause_and_resume_work(served):
             await ws.send(json.dumps({"cmd": "resume"}))
             after = await frames(ws, 3)
             assert after[-1]["t"] > t_paused and not after[-1]["paused"]
-            await ws.send(json.dumps({"cmd": "pace", "value": None}))  # as fast as it goes: the run ends
+            for bad in (-3, 1e308, 1e-300, "abc"):  # ignored
+                await ws.send(json.dumps({"cmd": "pace", "value": bad}))
             await ws.send("not json")  # ignored
-            await ws.send(json.dumps({"cmd": "pace", "value": -3}))  # ignored
+            await asyncio.sleep(0.2)
+            assert clock.pace == 200.0
+            await ws.send(json.dumps({"cmd": "pace", "value": None}))  # as fast as it goes: the run ends
 
     asyncio.run(client())
     thread.join(60)
@@ -179,6 +235,40 @@ def test_a_closed_tab_neither_stops_the_run_nor_prints_a_traceback(served, capfd
     assert "error" not in out and out["result"].periods == 200_000
     captured = capfd.readouterr()
     assert "Traceback" not in captured.err and "Error" not in captured.err
+
+
+def test_a_tab_that_pauses_and_closes_does_not_leave_the_run_paused(served):
+    view, clock, url, thread, out = served
+
+    async def pause_and_leave():
+        async with websockets.connect(ws_url(url)) as ws:
+            await frames(ws, 1)
+            await ws.send(json.dumps({"cmd": "pause"}))
+            await asyncio.sleep(0.3)
+            assert clock.paused
+
+    asyncio.run(pause_and_leave())
+    time.sleep(0.3)
+    assert not clock.paused  # the last tab is gone: nobody could resume it
+
+
+def test_other_web_sites_and_other_host_names_are_refused(served):
+    view, clock, url, thread, out = served
+    port = url.rsplit(":", 1)[1].strip("/")
+
+    async def from_elsewhere():
+        with pytest.raises(websockets.exceptions.InvalidStatus) as err:
+            await websockets.connect(ws_url(url), origin="http://evil.example")
+        assert err.value.response.status_code == 403
+        async with websockets.connect(ws_url(url), origin=f"http://127.0.0.1:{port}") as ws:  # the page's own
+            assert json.loads(await ws.recv())["type"] == "hello"
+
+    asyncio.run(from_elsewhere())
+    request = urllib.request.Request(url, headers={"Host": f"attacker.example:{port}"})  # DNS rebinding
+    with pytest.raises(urllib.error.HTTPError) as err:
+        get(request)
+    assert err.value.code == 403
+    err.value.close()
 
 
 def test_the_page_is_served_offline_from_the_package(served):
@@ -294,6 +384,15 @@ def test_a_replay_draws_each_strategy_from_its_trace_and_the_nodes_from_the_link
         assert relay["flow"] == pytest.approx(t.flow_bps[[300, 400, 500]].mean())
     # m1 at 5 s: (350000, 19096.4 + 80 * 5) (paper-s2.yaml), as the links table recorded it.
     assert f["nodes"][1] == pytest.approx([350_000.0, 19_496.4]) and f["t"] == pytest.approx(5.0)
+
+
+def test_a_replay_as_fast_as_possible_lasts_five_seconds(compared):
+    from relaysim.replay import Player, load_replay
+
+    player = Player(load_replay(compared), Keep(), Clock())
+    assert player.default_pace == pytest.approx(19.0 / 60.0) and player.fastest_pace == pytest.approx(
+        19.0 / 5.0
+    )
 
 
 def test_a_replay_plays_to_its_end_at_its_pace(compared):

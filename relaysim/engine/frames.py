@@ -26,8 +26,8 @@ from relaysim.layout import LinkRow, OwnField, RelaySlot
 #: Frames a wall second, at most (the page draws at the screen's rate, so more would be lost).
 FRAME_HZ = 20.0
 
-#: The first frames' spacing (control periods), before the run's speed is known.
-FIRST_SPACING = 200
+#: The first frames' spacing (control periods), before the run's speed is known, and the most.
+FIRST_SPACING, MAX_SPACING = 200, 2**40
 
 
 class Sums(NamedTuple):
@@ -54,19 +54,35 @@ class Sink(Protocol):
     def publish(self, frame: dict[str, Any]) -> None: ...
 
 
+#: The paces a clock takes (simulated seconds a wall second): from a millisecond of flight a
+#: second to a billion seconds a second (faster than any run goes anyway).
+PACE_RANGE = (1e-3, 1e9)
+
+
+def check_pace(pace: float | None) -> float | None:
+    """``pace`` if it is None or a number within :data:`PACE_RANGE`, else ValueError saying so."""
+    if pace is None:
+        return None
+    lo, hi = PACE_RANGE
+    if isinstance(pace, bool) or not isinstance(pace, int | float) or not (lo <= pace <= hi):
+        raise ValueError(
+            f"pace must be a number of simulated seconds a wall second from {lo:g} to {hi:g}, "
+            f"got {pace!r:.40}"
+        )
+    return float(pace)
+
+
 class Clock:
     """The run's pace and pause, shared between the run (which reads them at each frame) and a
     sink's controls (which set them from another thread). ``pace``: simulated seconds per wall
-    second, None: as fast as possible."""
+    second (:data:`PACE_RANGE`), None: as fast as possible."""
 
     def __init__(self, pace: float | None = None) -> None:
-        if pace is not None and not (math.isfinite(pace) and pace > 0):
-            raise ValueError(f"pace must be a positive number of simulated seconds a wall second, got {pace}")
-        self._pace = pace
+        self._pace = check_pace(pace)
+        self.pace_changed = False  # set once: a replay's default pace holds until then
         self._running = threading.Event()
         self._running.set()
         self._changed = threading.Event()
-        self.stopped = False  # the run is over (a sink may say so)
 
     @property
     def pace(self) -> float | None:
@@ -74,9 +90,8 @@ class Clock:
 
     @pace.setter
     def pace(self, value: float | None) -> None:
-        if value is not None and not (math.isfinite(value) and value > 0):
-            raise ValueError(f"pace must be positive, got {value}")
-        self._pace = value
+        self._pace = check_pace(value)
+        self.pace_changed = True
         self._changed.set()
 
     @property
@@ -100,10 +115,11 @@ class Clock:
         return time.perf_counter() - started
 
     def sleep(self, seconds: float) -> None:
-        """Sleep ``seconds`` of wall time, or less if the pace or pause changes meanwhile."""
+        """Sleep ``seconds`` of wall time (at most an hour at a time), or less if the pace or
+        pause changes meanwhile."""
         self._changed.clear()
         if seconds > 0:
-            self._changed.wait(seconds)
+            self._changed.wait(min(seconds, 3600.0))
 
 
 class Frames:
@@ -124,39 +140,49 @@ class Frames:
     def publish(self, k: int, sums: Sums, last: bool = False) -> None:
         """The pace's sleep, then the frame at tick ``k`` (``sums``: the run's psi, flow and fair
         sums so far) to every sink, then the pause's wait (``last``: the run's last frame, after
-        its last period: no pause), and the next frame's tick."""
-        now = time.perf_counter()
-        frame = self.frame(k, sums, now)
-        frame["done"] = last
+        its last period: no pause), and the next frame's tick. A pause asked for meanwhile is
+        shown: the frame says so, and a fresh one follows the resume."""
         clock = self.clock
         pace = clock.pace
         t = k * self.dt_s
+        now = time.perf_counter()
         if self._anchor is None or self._anchor.pace != pace:
             self._anchor = _Mark(now, t, pace)
         if pace is not None:  # the run's end comes at its pace too
             a = self._anchor
             clock.sleep(a.wall + (t - a.sim) / pace - time.perf_counter())
+        now = time.perf_counter()
+        frame = self.frame(k, sums, now)
+        frame["done"] = last
         for sink in self.sinks:
             sink.publish(frame)
-        if last:
-            return
-        if clock.wait_running():  # paused: the pace starts again from here
-            self._anchor = None
+        if not last and clock.paused:
+            if not frame["paused"]:  # paused since the frame was made: say so before waiting
+                frame = {**frame, "paused": True}
+                for sink in self.sinks:
+                    sink.publish(frame)
+            clock.wait_running()
+            self._anchor = None  # the pace starts again from here
+            frame = {**frame, "paused": False, "pace": None}
+            for sink in self.sinks:
+                sink.publish(frame)
+            now = time.perf_counter()
         if clock.pace != pace:
             self._anchor = None
-        self.next = k + self.spacing(k, time.perf_counter())
+        if not last:
+            self.next = k + self.spacing(k, now)
+        self._last = _Mark(now, k)
 
     def spacing(self, k: int, now: float) -> int:
         """Control periods to the next frame."""
         pace = self.clock.pace
         if pace is not None:
-            return max(1, round(pace / FRAME_HZ / self.dt_s))
+            return max(1, min(round(pace / FRAME_HZ / self.dt_s), MAX_SPACING))
         if self._last is not None:
             wall, tick, _ = self._last
             if now > wall and k > tick:  # aim at FRAME_HZ frames a wall second at the speed just seen
                 want = (k - tick) / (now - wall) / FRAME_HZ
-                self._spacing = max(1, min(round(want), 4 * self._spacing))
-        self._last = _Mark(now, k)
+                self._spacing = max(1, min(round(want), 4 * self._spacing, MAX_SPACING))
         return self._spacing
 
     def frame(self, k: int, sums: Sums, now: float) -> dict[str, Any]:
@@ -195,6 +221,7 @@ class Frames:
             "t": k * self.dt_s,
             "pace": pace,
             "paused": self.clock.paused,
+            "pace_set": self.clock.pace,
             "nodes": nodes,
             "relays": [relay],
         }
@@ -206,7 +233,7 @@ class Frames:
             return None
         try:
             x, y = map(float, t)
-        except (TypeError, ValueError):  # not a pair of numbers: nothing to draw
+        except (TypeError, ValueError, OverflowError):  # not a pair of floats: nothing to draw
             return None
         return [x, y] if math.isfinite(x) and math.isfinite(y) else None
 

@@ -211,9 +211,17 @@ function draw() {
       $("state").textContent = f.done ? "finished" : f.paused ? "paused" : "running";
       $("toggle").textContent = f.paused ? "resume" : "pause";
       $("toggle").disabled = !!f.done;
+      showPace(f.pace_set);
     }
   }
   requestAnimationFrame(draw);
+}
+
+function showPace(pace) {
+  // The pace asked for (by --pace, or by another tab) in the selector, when it is one of its own.
+  if (pace === undefined) return;
+  const want = pace === null ? "max" : String(pace), sel = $("pace-select");
+  if ([...sel.options].some((o) => o.value === want) && sel.value !== want) sel.value = want;
 }
 
 function send(msg) { if (view.ws && view.ws.readyState === 1) view.ws.send(JSON.stringify(msg)); }
@@ -223,7 +231,7 @@ function connect() {
   view.ws = ws;
   ws.onmessage = (ev) => {
     const msg = JSON.parse(ev.data);
-    if (msg.type === "hello") start(msg); else if (msg.type === "frame") take(msg);
+    if (msg.type === "hello") { start(msg); showPace(msg.pace); } else if (msg.type === "frame") take(msg);
   };
   ws.onclose = () => { $("state").textContent = window.relaysim.done ? "finished (server gone)" : "disconnected"; };
 }
