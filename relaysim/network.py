@@ -26,6 +26,7 @@ one-relay run keeps).
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 
@@ -33,6 +34,32 @@ from relaysim.compiled import kernel
 
 #: A node with no serving relay.
 UNSERVED = -1
+
+
+class Scratch(NamedTuple):
+    """Working arrays of :func:`network_rates` for K relays and N nodes, made once a run
+    (:func:`scratch`): allocating them every period would cost more than the arithmetic."""
+
+    width: np.ndarray  # (K,) the widest route's weakest link from each relay to the ground
+    hops: np.ndarray  # (K,) int: its relay-to-relay hops
+    toward: np.ndarray  # (K,) int: the next relay on it, or K + the ground station's index
+    done: np.ndarray  # (K,) bool
+    room: np.ndarray  # (K*K + K*N,) what each link has left
+    users: np.ndarray  # (K*K + K*N,) int: the routes still rising through it
+    full: np.ndarray  # (K*K + K*N,) bool
+    route: np.ndarray  # (N, K+2) int: each UAV's links, -1 after the last
+    active: np.ndarray  # (N,) bool: still rising
+
+
+def scratch(k_relays: int, n: int) -> Scratch:
+    """The :class:`Scratch` of a network of ``k_relays`` relays and ``n`` nodes."""
+    links = k_relays * k_relays + k_relays * n
+    i8, b1 = np.int64, np.bool_
+    return Scratch(
+        np.empty(k_relays), np.empty(k_relays, dtype=i8), np.empty(k_relays, dtype=i8), np.empty(k_relays, dtype=b1),
+        np.empty(links), np.empty(links, dtype=i8), np.empty(links, dtype=b1),
+        np.empty((n, k_relays + 2), dtype=i8), np.empty(n, dtype=b1),
+    )  # fmt: skip
 
 
 @kernel
@@ -57,13 +84,13 @@ def widest_to_ground(
     width: np.ndarray,  # out (K,): the widest route's weakest link from each relay to the ground
     hops: np.ndarray,  # out (K,): its relay-to-relay hops
     toward: np.ndarray,  # out (K,): the next relay on it, or the ground station's index (>= K)
+    done: np.ndarray,  # scratch (K,)
 ) -> None:
     """The widest route from every relay to the ground (a Dijkstra on bottlenecks, from the
     ground up): width 0 where there is none."""
     k_relays, n = node_rates.shape
-    done = np.zeros(k_relays, dtype=np.bool_)
     for r in range(k_relays):
-        width[r], hops[r], toward[r] = 0.0, 0, UNSERVED
+        width[r], hops[r], toward[r], done[r] = 0.0, 0, UNSERVED, False
     for g in range(n):  # the relays that serve a ground station: its link
         r = serving[g]
         if ground[g] and r != UNSERVED and node_rates[r, g] > width[r]:
@@ -100,24 +127,26 @@ def network_rates(
     ground: np.ndarray,  # (N,) bool: the node is a ground station
     serving: np.ndarray,  # out (N,) int: each node's relay (associate)
     rates: np.ndarray,  # out (N,): each mission UAV's end-to-end rate (0 for a ground station)
+    work: Scratch,  # scratch(K, N)
 ) -> tuple[float, float, bool]:
     """(flow, fair, available) of one period (see the module docstring); each UAV's rate in
     ``rates``."""
     k_relays, n = csi.shape
     associate(csi, node_rates, serving)
-    width, hops = np.empty(k_relays), np.empty(k_relays, dtype=np.int64)
-    toward = np.empty(k_relays, dtype=np.int64)
-    widest_to_ground(node_rates, relay_rates, ground, serving, width, hops, toward)
+    width, hops, toward = work.width, work.hops, work.toward
+    widest_to_ground(node_rates, relay_rates, ground, serving, width, hops, toward, work.done)
     # The links a route can use, numbered: relay-to-relay (a, b) with a < b as a * K + b, then
     # relay r's link to node i as K * K + r * N + i. Each UAV's route as a list of those.
     n_links = k_relays * k_relays + k_relays * n
-    room = np.zeros(n_links)
-    users = np.zeros(n_links, dtype=np.int64)
-    route = np.full((n, k_relays + 2), -1, dtype=np.int64)
-    active = np.zeros(n, dtype=np.bool_)
+    room, users, full, route, active = work.room, work.users, work.full, work.route, work.active
+    for e in range(n_links):
+        room[e], users[e] = 0.0, 0
     uavs = 0
     for i in range(n):
         rates[i] = 0.0
+        active[i] = False
+        for m in range(route.shape[1]):
+            route[i, m] = -1
         if ground[i]:
             continue
         uavs += 1
@@ -152,8 +181,8 @@ def network_rates(
                 step = min(step, room[e] / users[e])
         if step == math.inf:
             break
-        full = np.zeros(n_links, dtype=np.bool_)
         for e in range(n_links):
+            full[e] = False
             if users[e] > 0:
                 full[e] = room[e] / users[e] == step
                 room[e] = 0.0 if full[e] else max(0.0, room[e] - step * users[e])

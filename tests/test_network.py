@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 
 from relaysim.engine.kernels import end_to_end
 from relaysim.layout import LINK_ROWS, LinkRow
-from relaysim.network import UNSERVED, network_rates
+from relaysim.network import UNSERVED, network_rates, scratch
 
 
 def solve(csi, node_rates, relay_rates, ground):
@@ -18,7 +18,12 @@ def solve(csi, node_rates, relay_rates, ground):
     k, n = csi.shape
     relay = np.zeros((k, k)) if relay_rates is None else np.array(relay_rates, float)
     serving, rates = np.empty(n, dtype=np.int64), np.empty(n)
-    flow, fair, available = network_rates(csi, node_rates, relay, np.array(ground, bool), serving, rates)
+    work = scratch(k, n)
+    for a in work:  # whatever the scratch held before must not matter
+        a.fill(7)
+    flow, fair, available = network_rates(
+        csi, node_rates, relay, np.array(ground, bool), serving, rates, work
+    )
     return flow, fair, available, serving.tolist(), rates.tolist()
 
 
