@@ -56,7 +56,8 @@ def scratch(k_relays: int, n: int) -> Scratch:
     links = k_relays * k_relays + k_relays * n
     i8, b1 = np.int64, np.bool_
     return Scratch(
-        np.empty(k_relays), np.empty(k_relays, dtype=i8), np.empty(k_relays, dtype=i8), np.empty(k_relays, dtype=b1),
+        np.empty(k_relays), np.empty(k_relays, dtype=i8), np.empty(k_relays, dtype=i8),
+        np.empty(k_relays, dtype=b1),
         np.empty(links), np.empty(links, dtype=i8), np.empty(links, dtype=b1),
         np.empty((n, k_relays + 2), dtype=i8), np.empty(n, dtype=b1),
     )  # fmt: skip
