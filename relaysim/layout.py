@@ -221,12 +221,29 @@ def wind_at(energy_on: bool) -> int:
     return ENERGY_AT + (len(TraceEnergy) if energy_on else 0)
 
 
-def trace_columns(energy_on: bool, wind_on: bool = False) -> tuple[str, ...]:
+class TraceNetwork(Layout):
+    """Public: the columns after the model's (:class:`TraceBase`, :class:`TraceEnergy`,
+    :class:`TraceWind`) in a run of several relays (docs/model.md, "Several relays"), as offsets
+    from where they start: the network's end-to-end flow and fair rate and whether every mission
+    UAV had a route (1.0) or not (0.0) in the period, the same in every relay's row of it."""
+
+    network_flow_bps = auto()
+    network_fair_bps = auto()
+    network_available = auto()
+
+
+def network_at(energy_on: bool, wind_on: bool) -> int:
+    """Where the network columns start in a trace row (several relays)."""
+    return wind_at(energy_on) + (len(TraceWind) if wind_on else 0)
+
+
+def trace_columns(energy_on: bool, wind_on: bool = False, network: bool = False) -> tuple[str, ...]:
     """The trace columns before the strategy's info values: the one place that picks them."""
     return (
         TraceBase.names()
         + (TraceEnergy.names() if energy_on else ())
         + (TraceWind.names() if wind_on else ())
+        + (TraceNetwork.names() if network else ())
     )
 
 
@@ -485,6 +502,26 @@ class Sum(Layout):
     planned = auto()  # psi planned
     flow = auto()
     fair = auto()
+
+
+class NetSum(Layout):
+    """Private: the network's sums over a run of several relays (relaysim.engine.fleet)."""
+
+    flow = auto()
+    fair = auto()
+    available = auto()  # periods in which every mission UAV had a route
+
+
+class NetConst(Layout):
+    """Private: the network's integers (relaysim.engine.fleet): the current block's first
+    period, the recording interval."""
+
+    BLOCK_START = auto()
+    EVERY = auto()
+
+
+#: The ground station's node (link) index.
+GS_NODE = 0
 
 
 class Stretch(Layout):

@@ -396,6 +396,15 @@ def set_value(raw: dict[str, Any], key: str, value: Any) -> None:
             raise ScenarioError(f"--set {key}: cannot descend into a value at '{part}'")
 
 
+def first_relay(raw: dict[str, Any]) -> dict[str, Any]:
+    """With ``relays`` and no ``relay``: the first relay's own fields as the ``relay`` (what a
+    one-relay part of the code reads)."""
+    relays = raw.get("relays") if isinstance(raw, dict) else None
+    if "relay" in raw or not isinstance(relays, list) or not relays or not isinstance(relays[0], dict):
+        return raw
+    return {**raw, "relay": {k: v for k, v in relays[0].items() if k not in ("id", "strategy_params")}}
+
+
 def scenario_from_dict(
     raw: dict[str, Any], source: str = "<scenario>", overridden: typing.Collection[str] = ()
 ) -> Scenario:
@@ -403,7 +412,7 @@ def scenario_from_dict(
     error inside a key path of ``overridden`` (``--set`` keys) is reported as that override's,
     not ``source``'s."""
     try:
-        text = json.dumps(raw, allow_nan=True)
+        text = json.dumps(first_relay(raw), allow_nan=True)
     except (TypeError, ValueError) as exc:
         raise ScenarioError(f"{source}: {exc} (use numbers, strings, lists and mappings only)") from None
     try:

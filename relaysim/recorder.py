@@ -164,6 +164,7 @@ class Recorder:
         resolved_scenario: dict,
         chunk_rows: int = 65_536,
         links: bool = True,
+        relays: tuple[str, ...] | None = None,
         trace_columns: tuple[str, ...] = TRACE_BASE,
     ) -> None:
         if not str(out_dir).strip():
@@ -174,6 +175,8 @@ class Recorder:
         self.part = partition(scenario_name, strategy, seed)
         self.node_ids = node_ids
         self.links_enabled = links
+        #: Several relays: their ids, and each trace and links row says whose it is (``relay``).
+        self.relays = relays
         self.trace_columns = trace_columns  # the columns before the info values
         self.chunk_rows = chunk_rows
         self.provenance = provenance
@@ -272,9 +275,13 @@ class Recorder:
         trace: dict[str, Any] = {name: np.float64 for name in self.trace_columns}
         trace.update({name: np.int64 for name in INT_COLUMNS})
         trace.update({f"info_{k}": np.float64 for k in info_keys})
+        if self.relays is not None:
+            trace["relay"] = object
         self.trace = _Columns(self._folder("trace"), trace, self.chunk_rows, self.metadata)
         if self.links_enabled:
             links: dict[str, Any] = {"tick": np.int64, "time_s": np.float64, "link": np.int16}
+            if self.relays is not None:
+                links["relay"] = object
             links.update({name: np.float64 for name in LINK_COLUMNS})
             cap = self.chunk_rows * len(self.node_ids)
             self.links = _Columns(self._folder("links"), links, cap, self.metadata)
@@ -292,13 +299,18 @@ class Recorder:
             self.trace.add_column(f"info_{k}", np.nan)
         self.info_keys = (*self.info_keys, *new)
 
-    def append(self, trace_rows: np.ndarray, link_rows: np.ndarray, info_keys: tuple[str, ...]) -> None:
+    def append(
+        self, trace_rows: np.ndarray, link_rows: np.ndarray, info_keys: tuple[str, ...], relay: int = 0
+    ) -> None:
         """Append recorded periods: ``trace_rows`` (m x (trace_columns + info_keys)) and
-        ``link_rows`` (m x links x LINK_COLUMNS), as written by ``record_row``."""
+        ``link_rows`` (m x links x LINK_COLUMNS), as written by ``record_row``; of the
+        ``relay``-th relay when there are several."""
         with self._io("cannot write results to"):
-            self._append(trace_rows, link_rows, info_keys)
+            self._append(trace_rows, link_rows, info_keys, relay)
 
-    def _append(self, trace_rows: np.ndarray, link_rows: np.ndarray, info_keys: tuple[str, ...]) -> None:
+    def _append(
+        self, trace_rows: np.ndarray, link_rows: np.ndarray, info_keys: tuple[str, ...], relay: int = 0
+    ) -> None:
         if self.trace is None:
             self.start_columns(info_keys)
         assert self.trace is not None
@@ -310,6 +322,8 @@ class Recorder:
         for k in self.info_keys:
             c = len(self.trace_columns) + info_keys.index(k) if k in info_keys else None
             columns[f"info_{k}"] = trace_rows[:, c] if c is not None else nan
+        if self.relays is not None:
+            columns["relay"] = np.full(m, self.relays[relay], dtype=object)
         self.trace.append(columns)
         if self.links is not None:
             n = len(self.node_ids)
@@ -317,6 +331,8 @@ class Recorder:
             links["tick"] = np.repeat(columns["tick"], n)
             links["time_s"] = np.repeat(trace_rows[:, TraceBase.time_s], n)
             links["link"] = np.tile(np.arange(n, dtype=np.int16), m)
+            if self.relays is not None:
+                links["relay"] = np.full(m * n, self.relays[relay], dtype=object)
             self.links.append(links)
 
     def _flush(self) -> None:
@@ -331,14 +347,7 @@ class Recorder:
             with self._io("cannot write results to"):
                 self._flush()
                 self._write_table("summary", {k: [v] for k, v in summary.items()})
-                self._write_table(
-                    "link_summary",
-                    {
-                        "link": np.arange(len(self.node_ids), dtype=np.int16),
-                        "node": list(self.node_ids),
-                        **link_summary,
-                    },
-                )
+                self._write_table("link_summary", self._link_summary(link_summary))
                 self._manifest("complete", summary=summary, files=self._files())
                 self._swap_in()
         except BaseException as exc:
@@ -410,6 +419,20 @@ class Recorder:
             with contextlib.suppress(Exception):
                 self._lock.release()
             self._lock = None
+
+    def _link_summary(self, link_summary: dict[str, np.ndarray]) -> dict[str, Any]:
+        """The link_summary table's columns: a row per link (per relay and link with several
+        relays, whose ``link_summary`` values are then (relays, links) arrays)."""
+        n = len(self.node_ids)
+        if self.relays is None:
+            return {"link": np.arange(n, dtype=np.int16), "node": list(self.node_ids), **link_summary}
+        k = len(self.relays)
+        return {
+            "relay": [r for r in self.relays for _ in range(n)],
+            "link": np.tile(np.arange(n, dtype=np.int16), k),
+            "node": list(self.node_ids) * k,
+            **{key: np.asarray(v).reshape(-1) for key, v in link_summary.items()},
+        }
 
     def _write_table(self, name: str, columns: dict) -> None:
         table = pa.table(columns).replace_schema_metadata(self.metadata)

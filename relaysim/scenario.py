@@ -425,6 +425,25 @@ class Record(_Model):
     chunk_rows: Annotated[int, Field(ge=16, le=1_000_000)] = 16_384
 
 
+#: The most relays a scenario may have.
+MAX_RELAYS = 32
+
+
+class FleetRelay(Relay):
+    """One of several relays (``relays:``; docs/model.md, "Several relays"): a relay's fields,
+    its id, and the strategy parameters it overrides (merged over ``strategy_params`` for it:
+    a fixed orbit's centre, say)."""
+
+    id: Annotated[str, Field(min_length=1, max_length=64, pattern=r"^[A-Za-z0-9_.-]+$")]
+    strategy_params: dict[str, dict[str, Any]] = {}
+
+    def as_relay(self) -> Relay:
+        """The relay's own fields, as ``relay:`` holds them."""
+        return Relay.model_validate(
+            self.model_dump(mode="json", exclude={"id", "strategy_params"}), strict=False
+        )
+
+
 class Scenario(_Model):
     """A complete, validated simulation scenario."""
 
@@ -439,7 +458,11 @@ class Scenario(_Model):
     control_period_s: Annotated[float, Field(ge=1e-6, le=MAX_PERIOD_S)] = 0.01
     duration: Duration
     ground_station: GroundStation = GroundStation()
+    #: The relay; with ``relays``, the first of them (the loader fills it in from there:
+    #: relaysim.loading.first_relay).
     relay: Relay
+    #: Several relays (docs/model.md, "Several relays"); null: the one ``relay``.
+    relays: Annotated[list[FleetRelay], Field(min_length=1, max_length=MAX_RELAYS)] | None = None
     mission_uavs: Annotated[list[MissionUav], Field(min_length=1, max_length=MAX_MISSION_UAVS)]
     channel: Channel = Channel()
     rates: Literal["table1", "table2"] | NamedRates | Rates | Dvbs2Rates | ShannonRates = "table1"
@@ -455,8 +478,41 @@ class Scenario(_Model):
     #: The moving air (relaysim/wind.py); null: still air. The engine flies in it (docs/model.md, "Wind").
     wind: Wind | None = None
 
+    left_out_at: ClassVar[dict[str, Any]] = {"relays": None}
+
+    @property
+    def fleet(self) -> list[FleetRelay]:
+        """Every relay of the run: ``relays``, or the one ``relay`` as a fleet of one (id "relay")."""
+        if self.relays is not None:
+            return list(self.relays)
+        return [FleetRelay(**self.relay.model_dump(), id="relay")]
+
+    def for_relay(self, r: int) -> Scenario:
+        """The scenario as relay ``r`` of the fleet flies it: ``relay`` is that relay, and
+        ``strategy_params`` has its overrides merged in."""
+        if self.relays is None:
+            return self
+        fr = self.relays[r]
+        params = {k: dict(v) for k, v in self.strategy_params.items()}
+        for name, over in fr.strategy_params.items():
+            params[name] = {**params.get(name, {}), **over}
+        return self.model_copy(update={"relay": fr.as_relay(), "strategy_params": params})
+
     @model_validator(mode="after")
     def _cross_checks(self) -> Scenario:
+        if self.relays is not None:
+            rids = [r.id for r in self.relays]
+            if len(set(rids)) != len(rids):
+                raise ValueError(f"relays ids must be unique, got {rids}")
+            if self.relay != self.relays[0].as_relay():
+                raise ValueError(
+                    "give relay or relays, not both: with relays, the first of them is the relay"
+                )
+            for r in range(1, len(self.relays)):  # every relay-dependent check, for each relay
+                try:
+                    self.for_relay(r).model_copy(update={"relays": None})._cross_checks()
+                except ValueError as exc:
+                    raise ValueError(f"relays[{r}] ({self.relays[r].id}): {exc}") from None
         ids = [u.id for u in self.mission_uavs]
         if len(set(ids)) != len(ids) or "gs" in ids:
             raise ValueError(f"mission_uavs ids must be unique and not 'gs', got {ids}")

@@ -184,6 +184,12 @@ def simulate(
     """
     s = with_run_settings(scenario, strategy, seed, mode)
     check_strategy_params(s)
+    if len(s.fleet) > 1:
+        from relaysim.engine.fleet import simulate_fleet
+
+        if sinks or clock is not None:
+            raise ScenarioError("the live view and --pace do not show several relays yet")
+        return simulate_fleet(s, out_dir=out_dir, progress=progress, run_id=run_id, options=options)
     origin = registry.info(s.strategy)
     instance = registry.create(s.strategy, s.params_for(s.strategy), options)
     return simulate_with(
@@ -224,27 +230,7 @@ def simulate_with(
     where = origin
     oracle = wants_oracle(strat)
     ctx = make_context(s, oracle=oracle)
-    doc = s.model_dump(mode="json")
-    code = identity.code_hash(where.target.partition(":")[0] or type(strat).__module__)
-    hashes = {
-        "model_hash": identity.model_hash(doc),
-        "config_hash": identity.config_hash(doc, name),
-        "code_hash": code,
-        "options_hash": identity.options_hash(options),
-        "run_id": run_id or identity.run_id(s.to_json(), name, s.seed, options, code),
-    }
-    provenance = {
-        "package_version": __version__,
-        "strategy": name,
-        "strategy_target": where.target,
-        "strategy_distribution": where.distribution,
-        "strategy_version": where.version,
-        "seed": s.seed,
-        "scenario_name": s.name,
-        "scenario_hash": s.document_hash,
-        **hashes,
-        "strategy_options": identity.options_identity(options),
-    }
+    hashes, provenance = run_identity(s, where, type(strat).__module__, options, run_id)
     rec = Recorder(
         out_dir,
         scenario_name=s.name,
@@ -329,6 +315,36 @@ def simulate_with(
     )
 
 
+def run_identity(
+    s: Scenario, where: registry.StrategyInfo, module: str, options: dict[str, Any] | None, run_id: str | None
+) -> tuple[dict[str, str], dict[str, Any]]:
+    """(hashes, provenance) of a run of ``s`` with the strategy ``where`` (relaysim.identity):
+    what the summary and the manifest carry."""
+    name = where.name
+    doc = s.model_dump(mode="json")
+    code = identity.code_hash(where.target.partition(":")[0] or module)
+    hashes = {
+        "model_hash": identity.model_hash(doc),
+        "config_hash": identity.config_hash(doc, name),
+        "code_hash": code,
+        "options_hash": identity.options_hash(options),
+        "run_id": run_id or identity.run_id(s.to_json(), name, s.seed, options, code),
+    }
+    provenance = {
+        "package_version": __version__,
+        "strategy": name,
+        "strategy_target": where.target,
+        "strategy_distribution": where.distribution,
+        "strategy_version": where.version,
+        "seed": s.seed,
+        "scenario_name": s.name,
+        "scenario_hash": s.document_hash,
+        **hashes,
+        "strategy_options": identity.options_identity(options),
+    }
+    return hashes, provenance
+
+
 def energy_summary(world: World) -> dict[str, float | bool]:
     """The run's energy figures (docs/model.md, "Energy"): nothing when the energy model is off."""
     en = world.scenario.energy
@@ -398,11 +414,14 @@ def choose_mode(s: Scenario, strat, name: str) -> tuple[str, str]:
     return "event", missing
 
 
-def build_world(s: Scenario, strat, name: str, mode: str) -> tuple[World, tuple[str, ...] | None]:
-    """The run's world; in fused mode bound to the strategy's checked decision kernel. Returns
-    it with the strategy's info keys (None in event mode: known at the first decision)."""
+def build_world(
+    s: Scenario, strat, name: str, mode: str, **world_options
+) -> tuple[World, tuple[str, ...] | None]:
+    """The run's world (``world_options``: :class:`World`'s, for one of several relays); in
+    fused mode bound to the strategy's checked decision kernel. Returns it with the strategy's
+    info keys (None in event mode: known at the first decision)."""
     if mode != "fused":
-        return World(s), None
+        return World(s, **world_options), None
     try:
         fused = strat.fused()
     except PLUGIN_ERRORS as exc:
@@ -423,7 +442,7 @@ def build_world(s: Scenario, strat, name: str, mode: str) -> tuple[World, tuple[
         )
     bound = bind_decision(fused.kernel, name)
     info = fused.info.array
-    world = World(s, decide=bound, params=params, info_size=len(info))
+    world = World(s, decide=bound, params=params, info_size=len(info), **world_options)
     set_recording(world.state, world.trace_out, world.links_out, info)
     world.info = info
     if fused.replan is not None:

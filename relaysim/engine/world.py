@@ -47,13 +47,18 @@ STREAM_FADING, STREAM_CSI_ERROR, STREAM_CSI_LOSS, STREAM_STRATEGY = 1, 2, 3, 4
 #: The wind's gusts and the error of the relay's wind estimate (drawn only in wind).
 STREAM_WIND, STREAM_WIND_ESTIMATE = 5, 6
 STREAM_SLOW_VARIABILITY = 7
+#: The fading of the links between relays (several relays; relaysim.engine.fleet), one a pair.
+STREAM_RELAY_FADING = 8
 
 BLOCK_PERIODS = 16384
 
 
-def stream(seed: int, component: int, link: int = 0) -> np.random.Generator:
-    """The random generator of one component (and link) of a run with root ``seed``."""
-    return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(component, link)))
+def stream(seed: int, component: int, link: int = 0, relay: int = 0) -> np.random.Generator:
+    """The random generator of one component (and link) of a run with root ``seed``; for the
+    relays after the first of several (``relay`` >= 1) a stream of their own (the first relay's
+    are the one relay's, so a fleet of one is today's run)."""
+    key = (component, link) if relay == 0 else (component, link, relay)
+    return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=key))
 
 
 def build_paths(scenario: Scenario) -> list:
@@ -129,10 +134,15 @@ class World:
     link arrays (Python's view of them) and the compiled state that shares them."""
 
     def __init__(self, scenario: Scenario, *, decide=None, params=None, info_size: int = 0,
-                 rows_capacity: int = 1024) -> None:  # fmt: skip
-        """``decide``: the strategy's bound decision kernel (fused mode), any contract."""
+                 rows_capacity: int = 1024, relay_index: int = 0, network: bool = False) -> None:  # fmt: skip
+        """``decide``: the strategy's bound decision kernel (fused mode), any contract.
+        ``relay_index``: which relay of several this world flies (``scenario`` is its view,
+        :meth:`~relaysim.scenario.Scenario.for_relay`): its random streams are its own.
+        ``network``: one of several relays, whose trace rows carry the network's columns too
+        (relaysim.layout.TraceNetwork)."""
         s = scenario
         self.scenario = s
+        self.relay_index = r = relay_index
         self.n_links = n = len(s.mission_uavs) + 1
         self.paths = build_paths(s)
         self.channel = build_channel(s)
@@ -143,7 +153,7 @@ class World:
         coherence = s.channel.coherence_time_s
         rho = 0.0 if coherence == 0 else math.exp(-s.control_period_s / coherence)
         kdb = [s.channel.k_factor_gs_db] + [s.channel.k_factor_air_db] * (n - 1)
-        self.fading = [FadingStream(stream(s.seed, STREAM_FADING, i), kdb[i], rho) for i in range(n)]
+        self.fading = [FadingStream(stream(s.seed, STREAM_FADING, i, r), kdb[i], rho) for i in range(n)]
         #: A tabulated model's slow time variability (relaysim.channel.SlowVariability), if it has one.
         self.slow: list[SlowVariability] = []
         table = self.channel.table
@@ -151,12 +161,13 @@ class World:
             tv = s.channel.variability_time_s
             hold = max(1, round(s.channel.variability_step_s / s.control_period_s))
             rho_slow = 0.0 if tv == 0 else math.exp(-hold * s.control_period_s / tv)
-            slow = [stream(s.seed, STREAM_SLOW_VARIABILITY, i) for i in range(n)]
+            slow = [stream(s.seed, STREAM_SLOW_VARIABILITY, i, r) for i in range(n)]
             self.slow = [SlowVariability(rng, rho_slow, hold) for rng in slow]
         # CSI estimation error and loss: one stream per link, drawn per block of CSI instants.
         self.err_db, self.loss_p = s.csi.error_db, s.csi.loss_probability
-        self.err_rngs = [stream(s.seed, STREAM_CSI_ERROR, i) for i in range(n)] if self.err_db > 0 else None
-        self.loss_rngs = [stream(s.seed, STREAM_CSI_LOSS, i) for i in range(n)] if self.loss_p > 0 else None
+        err, loss = self.err_db > 0, self.loss_p > 0
+        self.err_rngs = [stream(s.seed, STREAM_CSI_ERROR, i, r) for i in range(n)] if err else None
+        self.loss_rngs = [stream(s.seed, STREAM_CSI_LOSS, i, r) for i in range(n)] if loss else None
         # The current block (see draw_block): mission positions, fading, CSI error and loss.
         self.block = Block(
             0, 0, 0, np.zeros((0, n, 2)), np.zeros((0, n)), np.ones((0, n)), np.ones((0, n), bool)
@@ -188,7 +199,7 @@ class World:
         # The relay's altitude and energy (docs/model.md, "Energy"); dz2 follows its altitude.
         self.energy_on = s.energy is not None
         self.wind_on = s.wind is not None
-        self.trace_columns = trace_columns(self.energy_on, self.wind_on)
+        self.trace_columns = trace_columns(self.energy_on, self.wind_on, network)
         self.node_alt = np.ascontiguousarray(self.channel.node_altitudes_m, dtype=np.float64)
         self.dz2 = self.channel.dz2
         self.veh = np.full(VEH_SLOTS, np.nan)
@@ -270,7 +281,8 @@ class World:
             if part is None:
                 parts.append(Samples(None, 1.0))
             else:
-                gusts = GustStream(stream(s.seed, key), part.sigma_mps, part.time_scale_s, part.step_s)
+                rng = stream(s.seed, key, 0, self.relay_index)
+                gusts = GustStream(rng, part.sigma_mps, part.time_scale_s, part.step_s)
                 parts.append(Samples(gusts, part.step_s))
         self.gusts, self.west = parts
         self.wind_times = np.ascontiguousarray(field.times, dtype=np.float64)

@@ -1,0 +1,358 @@
+"""Several relays (docs/model.md, "Several relays"): one world per relay, flown in lockstep, and
+the network between them.
+
+Each relay is a one-relay :class:`~relaysim.engine.world.World` of its own (its scenario view
+:meth:`~relaysim.scenario.Scenario.for_relay`, its links to every node, its energy, its random
+streams, its strategy and its trace rows): every period's steps are the one relay's, unchanged.
+What couples them is the **network step** (:func:`net_period`), after every relay has flown the
+period: the relay-to-relay links (the channel's law between two relays, with their own fading),
+then :func:`relaysim.network.network_rates` over the graph, summed for the run and written into
+each relay's recorded row (:class:`~relaysim.layout.TraceNetwork`).
+
+A run of one relay never comes here: it is today's code path. Fused mode only, for now: the
+compiled stretch :func:`run_fleet` runs each relay's period (``run_stretch`` for one period)
+and then the network step, period by period.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+from relaysim.channel import EARTH_RADIUS_M, horizon_m, law_link_mean_snr, law_of
+from relaysim.compiled import step
+from relaysim.engine.period import run_stretch
+from relaysim.layout import (
+    GS_NODE,
+    ChannelParam,
+    LinkGeo,
+    LinkRow,
+    NetConst,
+    NetSum,
+    RateRow,
+    RelaySlot,
+    Stretch,
+    Sum,
+    TraceNetwork,
+    VehSlot,
+)
+from relaysim.network import Scratch, network_rates
+from relaysim.rates import mode_of
+
+
+class Net(NamedTuple):
+    """The network's arrays, shared by the compiled steps (made by :class:`Fleet`)."""
+
+    fade: np.ndarray  # (B, P) the relay pairs' |g|^2 in the current block (pairs a < b in order)
+    ints: np.ndarray  # NetConst slots
+    chan: np.ndarray  # the channel's packed parameters (the relays')
+    table: np.ndarray  # the rate table (RateRow rows)
+    range_m: float
+    csi: np.ndarray  # (K, N) the period's true CSI, relay by node
+    node_rates: np.ndarray  # (K, N) the period's rates carried, relay by node
+    relay_rates: np.ndarray  # (K, K) relay to relay
+    ground: np.ndarray  # (N,) bool: the node is a ground station
+    serving: np.ndarray  # (N,) int: each node's relay
+    node_out: np.ndarray  # (N,) each mission UAV's end-to-end rate
+    sums: np.ndarray  # NetSum slots
+    geo: np.ndarray  # (3,) scratch: a relay pair's geometry (LinkGeo, one link)
+    work: Scratch
+
+
+@step
+def net_period(states, net, tick, net_at):
+    """The network step of ``tick``, after every relay flew it (see the module docstring)."""
+    k_relays = len(states)
+    chan, table, range_m = net.chan, net.table, net.range_m
+    law = law_of(chan)
+    median = chan[ChannelParam.P_MEDIAN]
+    for r in range(k_relays):
+        links = states[r].links
+        for i in range(links.shape[1]):
+            net.csi[r, i] = links[LinkRow.H_TRUE, i]
+            net.node_rates[r, i] = links[LinkRow.RATE_TRUE, i]
+    j = tick - net.ints[NetConst.BLOCK_START]
+    geo = net.geo
+    p = 0
+    for a in range(k_relays):
+        ra, za = states[a].relay, states[a].veh[VehSlot.Z0]
+        for b in range(a + 1, k_relays):
+            rb, zb = states[b].relay, states[b].veh[VehSlot.Z0]
+            dz = za - zb
+            geo[LinkGeo.DZ2] = dz * dz  # one link's LinkGeo blocks
+            geo[LinkGeo.CHORD] = 4.0 * (EARTH_RADIUS_M + za) * (EARTH_RADIUS_M + zb)
+            reach = horizon_m(za) + horizon_m(zb)
+            geo[LinkGeo.HORIZON2] = reach * reach
+            dx, dy = rb[RelaySlot.X0] - ra[RelaySlot.X0], rb[RelaySlot.Y0] - ra[RelaySlot.Y0]
+            h, d = law_link_mean_snr(dx, dy, 0, median, geo, law, chan)
+            h *= net.fade[j, p]
+            rate = 0.0
+            m = mode_of(h, table)
+            if d <= range_m and h > 0.0 and h >= table[RateRow.LOWER, m]:
+                rate = table[RateRow.RATE, m]
+            net.relay_rates[a, b] = rate
+            net.relay_rates[b, a] = rate
+            p += 1
+    flow, fair, available = network_rates(
+        net.csi, net.node_rates, net.relay_rates, net.ground, net.serving, net.node_out, net.work
+    )
+    net.sums[NetSum.flow] += flow
+    net.sums[NetSum.fair] += fair
+    net.sums[NetSum.available] += 1.0 if available else 0.0
+    if tick % net.ints[NetConst.EVERY] == 0:
+        for r in range(k_relays):
+            st = states[r]
+            if st.rows > 0:
+                row = st.trace_out[st.rows - 1]
+                row[net_at + TraceNetwork.network_flow_bps] = flow
+                row[net_at + TraceNetwork.network_fair_bps] = fair
+                row[net_at + TraceNetwork.network_available] = 1.0 if available else 0.0
+
+
+@step
+def run_fleet(states, net, k, k_end, skip_csi, net_at):
+    """Periods ``k .. k_end-1`` of every relay (each relay's period, then the network step);
+    ``skip_csi``: the CSI phase of ``k`` has run (each relay's period runs its own CSI phase
+    first, as a one-relay stretch does). Stops after a period in which a relay's
+    decision was invalid or a relay was lost. Returns the first period not run."""
+    tick = k
+    while tick < k_end:
+        for r in range(len(states)):
+            st = states[r]
+            if run_stretch(st, tick, tick + 1, skip_csi and tick == k, False) != tick + 1:
+                return tick
+        net_period(states, net, tick, net_at)
+        tick += 1
+    return tick
+
+
+class Fleet:
+    """The worlds of a run of several relays, their strategies' kernels, and the network."""
+
+    def __init__(self, s, worlds: list, relay_ids: list[str]) -> None:
+        from relaysim.channel import FadingStream
+        from relaysim.engine.world import STREAM_RELAY_FADING, stream
+        from relaysim.network import scratch
+
+        self.scenario, self.worlds, self.relay_ids = s, worlds, relay_ids
+        lead, *_ = worlds
+        k, n = len(worlds), lead.n_links
+        coherence = s.channel.coherence_time_s
+        rho = 0.0 if coherence == 0 else math.exp(-s.control_period_s / coherence)
+        pairs = k * (k - 1) // 2
+        k_air = s.channel.k_factor_air_db
+        self.pair_fading = [
+            FadingStream(stream(s.seed, STREAM_RELAY_FADING, p), k_air, rho) for p in range(pairs)
+        ]
+        ground = np.zeros(n, dtype=np.bool_)
+        ground[GS_NODE] = True  # the one ground station
+        ints = np.zeros(len(NetConst), dtype=np.int64)
+        ints[NetConst.EVERY] = s.record.every_periods
+        self.net = Net(
+            np.ones((0, max(pairs, 1))), ints, lead.channel.params, lead.table, float(lead.channel.range_m),
+            np.zeros((k, n)), np.zeros((k, n)), np.zeros((k, k)), ground, np.zeros(n, dtype=np.int64),
+            np.zeros(n), np.zeros(len(NetSum)), np.zeros(len(LinkGeo)), scratch(k, n),
+        )  # fmt: skip
+        self.states = tuple(w.state for w in worlds)
+        self.net_at = network_at_of(lead)
+        self.dt_us, self.dt_s = lead.dt_us, lead.dt_s
+
+    def draw_block(self, k0: int, periods: int):
+        """Every world's block and the relay pairs' fading for periods ``k0 ..``."""
+        blocks = [w.draw_block(k0, periods) for w in self.worlds]
+        fade = np.ones((periods, max(len(self.pair_fading), 1)))
+        for p, f in enumerate(self.pair_fading):
+            f.next_block(periods, fade[:, p])
+        return k0, blocks, fade
+
+    def install_block(self, drawn) -> None:
+        k0, blocks, fade = drawn
+        for w, b in zip(self.worlds, blocks, strict=True):
+            w.install_block(b)
+        self.net = self.net._replace(fade=fade)
+        self.net.ints[NetConst.BLOCK_START] = k0
+
+    @property
+    def block_end(self) -> int:
+        lead, *_ = self.worlds
+        return lead.block_end
+
+
+def network_at_of(world) -> int:
+    """Where a world's trace rows hold the network's columns."""
+    from relaysim.layout import network_at
+
+    return network_at(world.energy_on, world.wind_on)
+
+
+def fleet_control(env, fleet: Fleet, periods: int, recorder, keys: tuple[str, ...], strategy_name: str):
+    """The control process of several relays: stretches of every relay in lockstep
+    (:func:`run_fleet`) up to each block's end or the recording buffers' capacity, each relay's
+    rows to the recorder."""
+    from relaysim.engine.processes import CONTROL, CSI, At, invalid_heading
+    from relaysim.engine.state import INVALID_HEADING, RELAY_LOST, reset_stretch, stretch_result
+
+    worlds, states = fleet.worlds, fleet.states
+    lead, *_ = worlds
+    every, cap, dt_us = lead.scenario.record.every_periods, lead.rows_capacity, lead.dt_us
+    recorder.start_columns(keys)
+    yield At(env, 0, CSI)
+    k = 0
+    while k < periods:
+        k_end = min(periods, fleet.block_end, k + (cap - 1) * every)
+        for st in states:
+            reset_stretch(st)
+        try:
+            k_stop = run_fleet(states, fleet.net, k, k_end, False, fleet.net_at)
+        finally:
+            for r, w in enumerate(worlds):  # what was recorded, kept even when the stretch failed
+                rows = stretch_result(w.state)[Stretch.rows]
+                if rows:
+                    recorder.append(w.trace_out[:rows], w.links_out[:rows], keys, relay=r)
+        for w in worlds:
+            w.periods_done = k_stop
+        for r, w in enumerate(worlds):
+            _, _, status, fail_dx, fail_dy, _, _ = stretch_result(w.state)
+            if status == RELAY_LOST:  # the run ends here: one relay of the network is lost
+                for v in worlds:
+                    v.periods_done = k_stop + 1
+                w.lost_after = k_stop + 1
+                return
+            if status == INVALID_HEADING:
+                raise invalid_heading(
+                    f"{strategy_name} (relay {fleet.relay_ids[r]})", k_stop, fail_dx, fail_dy
+                )
+        yield At(env, (k_stop - k) * dt_us, CONTROL)
+        k = k_stop
+    for w in worlds:
+        w.periods_done = periods
+
+
+def refuse(s) -> None:
+    """A one-line ScenarioError for what several relays cannot do yet."""
+    from relaysim.errors import ScenarioError
+
+    why = None
+    if s.mode == "event":
+        why = "event mode (use mode: auto or fused, with a strategy that has a compiled kernel)"
+    elif s.channel.model != "paper":
+        why = f"channel model '{s.channel.model}' (the relay-to-relay links use the paper's law only)"
+    elif s.csi.latency_s > 0:
+        why = "CSI latency (csi.latency_s must be 0)"
+    elif s.csi.period_s is not None and s.csi.allow_unaligned_period:
+        why = "CSI instants between control ticks (csi.allow_unaligned_period)"
+    if why is not None:
+        raise ScenarioError(f"relays: several relays do not run with {why} yet")
+
+
+def simulate_fleet(s, *, out_dir, progress, run_id, options):
+    """A run of several relays (see the module docstring); what :func:`~relaysim.engine.run.simulate`
+    returns."""
+    import time
+    from concurrent.futures import ThreadPoolExecutor
+    from pathlib import Path
+
+    import simpy
+
+    from relaysim import __version__, identity, registry
+    from relaysim.engine import processes as P
+    from relaysim.engine import run as R
+    from relaysim.engine.world import BLOCK_PERIODS
+    from relaysim.errors import PLUGIN_ERRORS, StrategyLoadError, StrategyRuntimeError
+    from relaysim.layout import trace_columns
+    from relaysim.recorder import Recorder
+
+    refuse(s)
+    name = s.strategy
+    origin = registry.info(name)
+    fleet_ids = [r.id for r in s.fleet]
+    views = [s.for_relay(r) for r in range(len(fleet_ids))]
+    strats = [registry.create(name, v.params_for(name), options) for v in views]
+    lead, *_ = strats
+    hashes, provenance = R.run_identity(s, origin, type(lead).__module__, options, run_id)
+    energy_on, wind_on = s.energy is not None, s.wind is not None
+    rec = Recorder(
+        out_dir, scenario_name=s.name, strategy=name, seed=s.seed, node_ids=s.node_ids, provenance=provenance,
+        resolved_scenario=s.resolved(), chunk_rows=s.record.chunk_rows, links=s.record.links,
+        trace_columns=trace_columns(energy_on, wind_on, True), relays=tuple(fleet_ids),
+    )  # fmt: skip
+    rec.open()
+    started = time.perf_counter()
+    try:
+        worlds, keys = [], ()
+        for r, (view, strat) in enumerate(zip(views, strats, strict=True)):
+            try:
+                strat.reset(R.make_context(view, oracle=R.wants_oracle(strat)))
+            except ValueError as exc:
+                raise StrategyLoadError(f"strategy '{name}' cannot run this scenario: {exc}") from exc
+            except PLUGIN_ERRORS as exc:
+                raise StrategyRuntimeError(name, 0, f"reset() raised {type(exc).__name__}: {exc}") from exc
+            mode, _ = R.choose_mode(view, strat, name)
+            if mode != "fused":
+                raise StrategyLoadError(
+                    f"strategy '{name}' has no compiled kernel: several relays run in fused mode only for now"
+                )
+            world, keys = R.build_world(view, strat, name, "fused", relay_index=r, network=True)
+            if world.replan is not None:
+                raise StrategyLoadError(f"strategy '{name}' replans in Python: not with several relays yet")
+            worlds.append(world)
+        fleet = Fleet(s, worlds, fleet_ids)
+        periods = s.duration.control_periods
+        env = simpy.Environment()
+        with ThreadPoolExecutor(1, thread_name_prefix="relaysim-motion") as pool:
+            env.process(P.motion(env, fleet, periods, progress, pool if periods > BLOCK_PERIODS else None))
+            ctrl = env.process(fleet_control(env, fleet, periods, rec, tuple(keys or ()), name))
+            env.run(until=ctrl)
+        if progress is not None:
+            progress(periods)
+    except BaseException as exc:
+        rec.fail(exc)
+        raise
+    wall = time.perf_counter() - started
+    periods = s.duration.control_periods
+    flown = min(w.periods_done for w in worlds)
+    from relaysim.engine.state import totals
+    from relaysim.layout import LinkRow
+
+    psi = sum(totals(w.state)[Sum.achieved] for w in worlds) / periods
+    planned = sum(totals(w.state)[Sum.planned] for w in worlds) / periods
+    sums = fleet.net.sums
+    summary = {
+        "periods": flown,
+        "duration_s": periods * s.control_period_s,
+        "mean_throughput_bps": psi,
+        "mean_planned_throughput_bps": planned,
+        "mean_flow_bps": float(sums[NetSum.flow]) / periods,
+        "mean_fair_bps": float(sums[NetSum.fair]) / periods,
+        "availability": float(sums[NetSum.available]) / periods,
+        "n_relays": len(worlds),
+        "wall_s": wall,
+        "us_per_period": wall / max(flown, 1) * 1e6,
+        **hashes,
+        "package_version": __version__,
+        "strategy_target": origin.target,
+        "strategy_distribution": origin.distribution,
+        "strategy_version": origin.version,
+        "n_mission_uavs": len(s.mission_uavs),
+        "mode": "fused",
+        "mode_reason": "several relays run in fused mode",
+        "oracle": R.wants_oracle(lead),
+        "strategy_options": json.dumps(identity.options_identity(options), sort_keys=True),
+    }
+    link_mean = np.stack([w.links[LinkRow.RATE_SUM] / periods for w in worlds])
+    rec.close(summary, {"mean_rate_bps": link_mean})
+    return R.RunResult(
+        scenario=s.name,
+        strategy=name,
+        seed=s.seed,
+        periods=periods,
+        mean_throughput_bps=psi,
+        mean_planned_throughput_bps=planned,
+        link_mean_rate_bps=dict(zip(s.node_ids, link_mean.sum(axis=0).tolist(), strict=True)),
+        wall_s=wall,
+        out_dir=Path(out_dir),
+        summary=summary,
+    )

@@ -1,0 +1,141 @@
+"""Several relays (relaysim.engine.fleet): a fleet of one is today's run, each relay flies as it
+would alone, and the network's flow and availability come out as worked out by hand."""
+
+from __future__ import annotations
+
+import copy
+import math
+
+import duckdb
+import numpy as np
+import pandas as pd
+import pytest
+
+from relaysim.engine import simulate
+from relaysim.errors import ScenarioError
+from relaysim.loading import find_scenario, load_scenario, scenario_from_dict
+
+
+def fleet_of(s, *relays, **changes):
+    """``s`` with ``relays`` (dicts of a relay's fields over ``s.relay``'s) instead of its relay."""
+    d = s.model_dump(mode="json")
+    base = d.pop("relay")
+    d["relays"] = [{**base, **r} for r in relays]
+    d.update(changes)
+    return scenario_from_dict(d)
+
+
+def test_a_fleet_of_one_is_todays_run(tmp_path):
+    s = load_scenario(find_scenario("paper-s2"), ["duration.control_periods=20000"])
+    simulate(s, strategy="capf", out_dir=tmp_path / "relay")
+    simulate(fleet_of(s, {"id": "only"}), strategy="capf", out_dir=tmp_path / "relays")
+    for table in ("trace", "links"):
+        a, b = pd.read_parquet(tmp_path / "relay" / table), pd.read_parquet(tmp_path / "relays" / table)
+        pd.testing.assert_frame_equal(a, b)
+
+
+@pytest.mark.parametrize(("scenario", "strategy"), [("paper-s2", "capf"), ("solar-24h-summer", "capf")])
+def test_each_relay_flies_as_it_would_alone_with_its_own_energy(tmp_path, scenario, strategy):
+    s = load_scenario(find_scenario(scenario), ["duration.control_periods=30000"])
+    x, y = s.relay.start_xy_m
+    # b starts elsewhere and 1.5 km lower: with the energy model its air and its power differ.
+    b = {"id": "b", "start_xy_m": [x + 60_000.0, y + 20_000.0], "altitude_m": s.relay.altitude_m - 1500.0}
+    fleet = fleet_of(s, {"id": "a"}, b)
+    simulate(fleet, strategy=strategy, out_dir=tmp_path / "fleet")
+    alone = fleet.for_relay(0).model_copy(update={"relays": None})
+    simulate(alone, strategy=strategy, out_dir=tmp_path / "a")
+    trace = pd.read_parquet(tmp_path / "fleet" / "trace")
+    alone = pd.read_parquet(tmp_path / "a" / "trace")
+    a = trace[trace.relay == "a"].drop(
+        columns=["relay", "network_flow_bps", "network_fair_bps", "network_available"]
+    )
+    pd.testing.assert_frame_equal(a.reset_index(drop=True), alone[a.columns].reset_index(drop=True))
+    b = trace[trace.relay == "b"]
+    assert len(b) == len(a) and (b.relay_x_m.to_numpy() != a.relay_x_m.to_numpy()).any()
+    if "soc" in trace:  # each battery its own: b flies elsewhere, and its charge is its own
+        assert not np.array_equal(a.soc.to_numpy(), b.soc.to_numpy())
+        assert b.soc.to_numpy()[-1] != a.soc.to_numpy()[-1]
+        assert (b.altitude_m.to_numpy() < a.altitude_m.to_numpy()).all()
+
+
+# A chain by hand. Paper law: SNR(d) = 7.84 (100 km / d)^2; Table 2: below 1.8 carries 1 bit/s,
+# from 1.8 2, from 3.6 4, from 7.2 6; nothing beyond D = 300 km. K = 60 dB: no fading to speak of.
+# GS at the origin; relay A circles (60, 0) km and B (200, 0) km at 20 km, 1 km orbits; the UAV
+# (at 20 km too) circles (380, 0) km. GS-A 63.2 km (SNR 19.6: 6), A-B 140 +- 2 km (SNR 3.9-4.1:
+# 4), B-UAV 180 +- 1.5 km (SNR 2.39-2.46: 2); A-UAV 320 km is beyond D. So the GS is served by A,
+# the UAV by B, and the UAV's route GS-A-B-UAV carries min(6, 4, 2) = 2.
+def chain_dict(uav_path, periods):
+    return {
+        "name": "chain-by-hand",
+        "seed": 5,
+        "strategy": "fixed",
+        "strategy_params": {"fixed": {"radius_m": 1000.0}},
+        "duration": {"control_periods": periods},
+        "relay": {"start_xy_m": [60_000.0, 0.0]},
+        "relays": [
+            {"id": "A", "start_xy_m": [60_000.0, 0.0]},
+            {"id": "B", "start_xy_m": [200_000.0, 0.0]},
+        ],
+        "channel": {"k_factor_gs_db": 60.0, "k_factor_air_db": 60.0},
+        "rates": "table2",
+        "record": {"every_periods": 100},
+        "mission_uavs": [{"id": "m1", "altitude_m": 20_000.0, "path": uav_path}],
+    }
+
+
+CIRCLING = {"kind": "circle", "center_xy_m": [380_000.0, 0.0], "radius_m": 500.0, "speed_mps": 10.0}
+
+
+def test_a_two_relay_chain_carries_its_weakest_hop(tmp_path):
+    d = chain_dict(
+        {"kind": "circle", "center_xy_m": [380_000.0, 0.0], "radius_m": 500.0, "speed_mps": 10.0}, 20_000
+    )
+    r = simulate(scenario_from_dict(d), out_dir=tmp_path)
+    trace = pd.read_parquet(tmp_path / "trace")
+    assert set(trace.relay) == {"A", "B"} and len(trace) == 2 * 200
+    assert (trace.network_flow_bps == 2.0).all() and (trace.network_fair_bps == 2.0).all()
+    assert (trace.network_available == 1.0).all()
+    assert r.summary["mean_flow_bps"] == 2.0 and r.summary["availability"] == 1.0
+    links = pd.read_parquet(tmp_path / "links")
+    late = links[links.tick >= 10_000]  # on their orbits by then
+    rates = late.groupby(["relay", "link"]).rate_bps.agg(["min", "max"])
+    assert rates.loc[("A", 0)].tolist() == [6.0, 6.0] and rates.loc[("B", 1)].tolist() == [2.0, 2.0]
+    assert rates.loc[("A", 1)].tolist() == [0.0, 0.0]  # 320 km: beyond D
+    # In DuckDB as in pandas: the network is the same in both relays' rows.
+    con = duckdb.connect()
+    got = con.sql(
+        f"select relay, avg(network_flow_bps) from read_parquet('{tmp_path}/trace/**/*.parquet', "
+        "hive_partitioning = true) group by relay order by relay"
+    ).fetchall()
+    assert got == [("A", 2.0), ("B", 2.0)]
+
+
+def test_availability_is_the_time_the_uav_has_a_route(tmp_path):
+    # The UAV flies east from 380 km at 100 m/s: B (at 200 km, +- 1 km) loses it beyond 300 km,
+    # at x = 500 km, after 1,200 s of the run's 1,600 s: available 75 % of the time (+- 10 s
+    # for B's orbit), and nothing flows after that.
+    path = {"kind": "polyline", "vertices_m": [[380_000.0, 0.0], [600_000.0, 0.0]], "speed_mps": 100.0}
+    r = simulate(scenario_from_dict(chain_dict(path, 160_000)), out_dir=tmp_path)
+    assert r.summary["availability"] == pytest.approx(0.75, abs=10 / 1600)
+    trace = pd.read_parquet(tmp_path / "trace")
+    gone = trace[trace.time_s > 1215]
+    assert (gone.network_available == 0.0).all() and (gone.network_flow_bps == 0.0).all()
+    assert math.isclose(trace[trace.time_s < 1185].network_available.min(), 1.0)
+
+
+@pytest.mark.parametrize(
+    ("changes", "message"),
+    [
+        ({"mode": "event"}, "several relays do not run with event mode"),
+        ({"channel": {"model": "p528", "range_m": None}}, "channel model 'p528'"),
+        ({"csi": {"latency_s": 0.05}}, "CSI latency"),
+    ],
+)
+def test_what_several_relays_cannot_do_yet_is_one_line(tmp_path, changes, message):
+    d = chain_dict(
+        {"kind": "circle", "center_xy_m": [380_000.0, 0.0], "radius_m": 500.0, "speed_mps": 10.0}, 100
+    )
+    d = copy.deepcopy(d)
+    d.update(changes)
+    with pytest.raises(ScenarioError, match=message):
+        simulate(scenario_from_dict(d), out_dir=tmp_path)
