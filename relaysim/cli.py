@@ -265,9 +265,10 @@ def run(
 ):  # fmt: skip
     """Run one strategy on a scenario and write the results.
 
-    SCENARIO is a YAML file or the name of a bundled scenario (default, paper-s1, paper-s2,
-    paper-s2-migrating, paper-s2-p528, paper-s2-weighted, paper-s2-wind, paper-s3, solar-24h-summer,
-    solar-24h-winter, solar-24h-winter-wind); without it the bundled default runs.
+    SCENARIO is a YAML file or the name of a bundled scenario (default, mesh-s2, paper-s1,
+    paper-s2, paper-s2-migrating, paper-s2-p528, paper-s2-weighted, paper-s2-wind, paper-s3,
+    solar-24h-summer, solar-24h-winter, solar-24h-winter-wind); without it the bundled default
+    runs.
     """
     from relaysim.loading import find_scenario
 
@@ -297,6 +298,8 @@ def _live_view(s, strategy: str, live: bool, pace, host: str, port: int):
     when ``--pace`` or ``--live``, nothing otherwise."""
     from relaysim.engine.frames import Clock
 
+    if (live or pace is not None) and len(s.fleet) > 1:
+        raise RelaysimError("--live and --pace do not show several relays yet (relaysim view replays them)")
     if not live:
         return [], (None if pace is None else Clock(pace)), None
     from relaysim.channel_models import build_channel
@@ -424,8 +427,12 @@ def _print_summary(r, path) -> None:
         "mean end-to-end flow, fair",
         f"{r.summary['mean_flow_bps']:.4f}, {r.summary['mean_fair_bps']:.4f} bit/s",
     )
-    for node, rate in r.link_mean_rate_bps.items():
-        t.add_row(f"  link {node} mean rate", f"{rate:.4f} bit/s")
+    if "n_relays" in r.summary:  # several relays (docs/model.md, "Several relays")
+        t.add_row("relays", f"{r.summary['n_relays']} (each link's rate per relay: table link_summary)")
+        t.add_row("availability (every UAV has a route)", f"{r.summary['availability']:.1%} of the time")
+    else:
+        for node, rate in r.link_mean_rate_bps.items():
+            t.add_row(f"  link {node} mean rate", f"{rate:.4f} bit/s")
     _energy_rows(t, r.summary)
     _wind_rows(t, r.summary)
     t.add_row("mode", f"{r.summary['mode']}: {r.summary['mode_reason']}")

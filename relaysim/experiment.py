@@ -25,6 +25,7 @@ import pyarrow.dataset as ds
 from scipy import stats
 
 from relaysim.errors import RelaysimError
+from relaysim.layout import TraceBase
 from relaysim.results import TableRuns, one_configuration, read_table
 from relaysim.scenario import Scenario
 
@@ -312,10 +313,13 @@ def paired_ticks(
 
 
 def _advantage_counts(
-    trace: pd.DataFrame | TableRuns, strategies: list[str], base: str, column: str
+    trace: pd.DataFrame | TableRuns, strategies: list[str], base: str, column: str, combine: str | None = None
 ) -> dict[str, tuple[int, int]]:
     """(periods beating ``base``, periods compared) of each strategy, summed over the seeds:
-    from a DataFrame, or from a table read a run and a batch at a time (``tick`` and ``column``)."""
+    from a DataFrame, or from a table read a run and a batch at a time (``tick`` and ``column``).
+    ``combine``: several relays' rows of a tick made one (``"sum"`` or ``"first"``); such a
+    run's rows are not in tick order on disk (a relay's rows of a stretch, then the next's), so
+    it is read whole."""
     if isinstance(trace, TableRuns):
         runs: dict[str, set] = {}
         for scenario, st, seed in trace.runs():
@@ -332,6 +336,13 @@ def _advantage_counts(
 
         def side(st, key):
             return [groups[(st, key)].sort_values("tick", kind="stable")]
+
+    if combine is not None:
+        read = side
+
+        def side(st, key):
+            whole = pd.concat(list(read(st, key)), ignore_index=True)
+            return [whole.groupby("tick", sort=True, as_index=False)[column].agg(combine)]
 
     counts = dict.fromkeys(strategies, (0, 0))
     for key in sorted(runs.get(base, ())):
@@ -366,7 +377,13 @@ def paired_table(
     base = strategies[0] if baseline is None else baseline
     per_seed = summary.pivot_table(index="seed", columns="strategy", values=mean_col)
     oracle = _oracle_flags(summary)
-    counts = _advantage_counts(trace, strategies, base, trace_col)
+    columns = list(trace.columns)  # a DataFrame's, or TableRuns' (a property)
+    combine = None
+    if "relay" in columns:  # several relays: a row a relay and tick (docs/model.md, "Several relays")
+        if trace_col != TraceBase.throughput_bps.name:  # the network's, the same in every relay's row
+            trace_col = f"network_{trace_col}"
+        combine = "sum" if trace_col == TraceBase.throughput_bps.name else "first"
+    counts = _advantage_counts(trace, strategies, base, trace_col, combine)
     rows = []
     for st in strategies:
         mean = t_interval(per_seed[st].dropna())

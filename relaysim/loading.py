@@ -397,10 +397,11 @@ def set_value(raw: dict[str, Any], key: str, value: Any) -> None:
 
 
 def first_relay(raw: dict[str, Any]) -> dict[str, Any]:
-    """With ``relays`` and no ``relay``: the first relay's own fields as the ``relay`` (what a
-    one-relay part of the code reads)."""
+    """With ``relays``: the first relay's own fields as the ``relay`` (what a one-relay part of
+    the code reads). ``relays`` replaces ``relay``, so a file that extends a one-relay scenario
+    (whose ``relay`` it inherits) needs only its ``relays``."""
     relays = raw.get("relays") if isinstance(raw, dict) else None
-    if "relay" in raw or not isinstance(relays, list) or not relays or not isinstance(relays[0], dict):
+    if not isinstance(relays, list) or not relays or not isinstance(relays[0], dict):
         return raw
     return {**raw, "relay": {k: v for k, v in relays[0].items() if k not in ("id", "strategy_params")}}
 

@@ -45,7 +45,7 @@ class Replay:
     """The recorded runs of one scenario and seed, aligned on their common recorded ticks."""
 
     scenario: object  # relaysim.scenario.Scenario, as the runs resolved it
-    strategies: list[str]
+    strategies: list[str]  # one label a relay drawn: the strategy ("strategy:relay" with several)
     seed: int
     ticks: np.ndarray  # (T,)
     times: np.ndarray  # (T,) s
@@ -147,18 +147,26 @@ def load_replay(path, scenario: str | None = None, strategies=(), seed: int | No
         links = read_table(root, "links", filter=where)
         if trace.empty:
             raise ResultsError(f"the run of {name} on '{scenario}' (seed {seed}) has no trace rows")
-        frames.append((name, trace.sort_values("tick"), links))
+        if "relay" in trace.columns:  # several relays: each is drawn, as "strategy:relay"
+            for rid in pd.unique(trace.relay):
+                own = links[links.relay == rid] if "relay" in links.columns else links
+                frames.append((f"{name}:{rid}", trace[trace.relay == rid].sort_values("tick"), own))
+        else:
+            frames.append((name, trace.sort_values("tick"), links))
         if resolved is None:
             part = root / "runs" / partition(scenario, name, seed)
             try:
                 resolved = json.loads((part / "scenario.json").read_text())
             except (OSError, ValueError) as exc:
                 raise ResultsError(f"cannot read the scenario of the run at {part}: {exc}") from None
-        ticks = trace.tick.to_numpy()
+    for _, trace, _ in frames:
+        ticks = np.unique(trace.tick.to_numpy())
         common = ticks if common is None else np.intersect1d(common, ticks)
     assert common is not None and resolved is not None
     for _, trace, links in frames:
         t = trace.set_index("tick").loc[common]
+        if "network_flow_bps" in t.columns:  # the network's end to end, not this relay's alone
+            t = t.assign(flow_bps=t.network_flow_bps, fair_bps=t.network_fair_bps)
         r = {
             "x": t[TraceBase.relay_x_m.name].to_numpy(),
             "y": t[TraceBase.relay_y_m.name].to_numpy(),
@@ -182,7 +190,7 @@ def load_replay(path, scenario: str | None = None, strategies=(), seed: int | No
         relays.append(r)
     s = scenario_from_dict({k: v for k, v in resolved.items() if k != "derived"})
     times = common * s.control_period_s
-    return Replay(s, chosen, seed, common, times, relays, nodes)
+    return Replay(s, [label for label, _, _ in frames], seed, common, times, relays, nodes)
 
 
 class Player:

@@ -458,8 +458,8 @@ class Scenario(_Model):
     control_period_s: Annotated[float, Field(ge=1e-6, le=MAX_PERIOD_S)] = 0.01
     duration: Duration
     ground_station: GroundStation = GroundStation()
-    #: The relay; with ``relays``, the first of them (the loader fills it in from there:
-    #: relaysim.loading.first_relay).
+    #: The relay; with ``relays``, the first of them (``relays`` replaces it: the loader fills
+    #: it in from there, relaysim.loading.first_relay).
     relay: Relay
     #: Several relays (docs/model.md, "Several relays"); null: the one ``relay``.
     relays: Annotated[list[FleetRelay], Field(min_length=1, max_length=MAX_RELAYS)] | None = None
@@ -505,9 +505,7 @@ class Scenario(_Model):
             if len(set(rids)) != len(rids):
                 raise ValueError(f"relays ids must be unique, got {rids}")
             if self.relay != self.relays[0].as_relay():
-                raise ValueError(
-                    "give relay or relays, not both: with relays, the first of them is the relay"
-                )
+                raise ValueError("with relays, relay is the first of them (relays replaces relay)")
             for r in range(1, len(self.relays)):  # every relay-dependent check, for each relay
                 try:
                     self.for_relay(r).model_copy(update={"relays": None})._cross_checks()

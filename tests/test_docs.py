@@ -24,7 +24,7 @@ def test_results_doc_examples_run(tmp_path, monkeypatch, capsys):
             assert done.returncode == 0, done.stderr
     monkeypatch.chdir(tmp_path)
     python = blocks("docs/results.md", "python")
-    assert len(python) == 3
+    assert len(python) == 4
     for code in python:
         exec(compile(code, "docs/results.md", "exec"), {})
     printed = capsys.readouterr().out

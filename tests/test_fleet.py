@@ -12,6 +12,7 @@ import pandas as pd
 import pytest
 
 from relaysim.engine import simulate
+from relaysim.engine.frames import Clock
 from relaysim.errors import ScenarioError
 from relaysim.loading import find_scenario, load_scenario, scenario_from_dict
 
@@ -139,3 +140,33 @@ def test_what_several_relays_cannot_do_yet_is_one_line(tmp_path, changes, messag
     d.update(changes)
     with pytest.raises(ScenarioError, match=message):
         simulate(scenario_from_dict(d), out_dir=tmp_path)
+
+
+def test_a_comparison_of_fleets_pairs_the_networks_tick_by_tick(tmp_path):
+    from relaysim.experiment import compare
+
+    s = load_scenario(find_scenario("mesh-s2"), ["duration.control_periods=20000", "name=mesh-short"])
+    table, _ = compare(s, ["fixed", "capf"], [1, 2], out_dir=tmp_path, metric="flow")
+    trace = pd.read_parquet(tmp_path / "trace")
+    # A row a relay and tick; the advantage counts each (seed, tick) once, on the network's flow.
+    assert len(trace) == 2 * 2 * 2 * 200
+    assert (table.advantage_ticks == 2 * 200).all()
+    per_tick = trace.groupby(["strategy", "seed", "tick"]).network_flow_bps.agg(["min", "max"])
+    assert (per_tick["min"] == per_tick["max"]).all()  # the same network in both relays' rows
+    wide = per_tick["min"].unstack("strategy")
+    wins = int((wide["capf"] > wide["fixed"]).sum())
+    capf = table.set_index("strategy").loc["capf"]
+    assert capf.advantage_ratio == pytest.approx(wins / len(wide))
+
+
+def test_a_replay_draws_every_relay_of_every_strategy(tmp_path):
+    from relaysim.replay import load_replay
+
+    s = load_scenario(find_scenario("mesh-s2"), ["duration.control_periods=2000", "name=mesh-short"])
+    simulate(s, strategy="fixed", out_dir=tmp_path)
+    r = load_replay(tmp_path)
+    assert r.strategies == ["fixed:gs-side", "fixed:uav-side"]
+    f = r.frame(3, Clock(), None, False)
+    trace = pd.read_parquet(tmp_path / "trace").set_index(["relay", "tick"])
+    assert f["relays"][1]["x"] == trace.relay_x_m[("uav-side", 300)]
+    assert f["relays"][0]["flow"] == trace.network_flow_bps[("gs-side", 300)]  # the network's
