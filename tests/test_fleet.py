@@ -127,7 +127,6 @@ def test_availability_is_the_time_the_uav_has_a_route(tmp_path):
 @pytest.mark.parametrize(
     ("changes", "message"),
     [
-        ({"mode": "event"}, "several relays do not run with event mode"),
         ({"channel": {"model": "p528", "range_m": None}}, "channel model 'p528'"),
         ({"csi": {"latency_s": 0.05}}, "CSI latency"),
     ],
@@ -140,6 +139,28 @@ def test_what_several_relays_cannot_do_yet_is_one_line(tmp_path, changes, messag
     d.update(changes)
     with pytest.raises(ScenarioError, match=message):
         simulate(scenario_from_dict(d), out_dir=tmp_path)
+
+
+@pytest.mark.parametrize("strategy", ["fixed", "capf"])
+def test_event_and_fused_fleets_are_bit_identical(tmp_path, strategy):
+    s = load_scenario(find_scenario("mesh-s2"), ["duration.control_periods=3000", "record.every_periods=10"])
+    for mode in ("event", "fused"):
+        r = simulate(s, strategy=strategy, mode=mode, out_dir=tmp_path / mode)
+        assert r.summary["mode"] == mode
+    for table in ("trace", "links", "link_summary"):
+        a, b = (pd.read_parquet(tmp_path / mode / table) for mode in ("event", "fused"))
+        pd.testing.assert_frame_equal(a, b)
+    a, b = (pd.read_parquet(tmp_path / mode / "summary") for mode in ("event", "fused"))
+    for column in ("mean_throughput_bps", "mean_flow_bps", "mean_fair_bps", "availability"):
+        assert a[column].item() == b[column].item()
+
+
+def test_a_replanning_strategy_flies_a_fleet_in_event_mode(tmp_path):
+    s = load_scenario(find_scenario("mesh-s2"), ["duration.control_periods=300"])
+    with pytest.raises(Exception, match="replans in Python"):
+        simulate(s, strategy="pso", out_dir=tmp_path / "fused")
+    r = simulate(s, strategy="pso", mode="event", out_dir=tmp_path / "event")
+    assert r.summary["mode"] == "event" and r.summary["availability"] > 0
 
 
 def test_a_comparison_of_fleets_pairs_the_networks_tick_by_tick(tmp_path):

@@ -9,9 +9,10 @@ period: the relay-to-relay links (the channel's law between two relays, with the
 then :func:`relaysim.network.network_rates` over the graph, summed for the run and written into
 each relay's recorded row (:class:`~relaysim.layout.TraceNetwork`).
 
-A run of one relay never comes here: it is today's code path. Fused mode only, for now: the
-compiled stretch :func:`run_fleet` runs each relay's period (``run_stretch`` for one period)
-and then the network step, period by period.
+A run of one relay never comes here: it is today's code path. In fused mode the compiled
+stretch :func:`run_fleet` runs each relay's period (``run_stretch`` for one period) and then
+the network step, period by period; in event mode :class:`EventFleet` does the same from
+Python, with each strategy's ``decide``: the same steps, so the same results.
 """
 
 from __future__ import annotations
@@ -188,17 +189,77 @@ def network_at_of(world) -> int:
     return network_at(world.energy_on, world.wind_on)
 
 
-def fleet_control(env, fleet: Fleet, periods: int, recorder, keys: tuple[str, ...], strategy_name: str):
-    """The control process of several relays: stretches of every relay in lockstep
-    (:func:`run_fleet`) up to each block's end or the recording buffers' capacity, each relay's
-    rows to the recorder."""
+class FusedFleet:
+    """Fused mode's stretch of a fleet: :func:`run_fleet`; the info keys known from the start."""
+
+    def __init__(self, fleet: Fleet, keys: tuple[str, ...]) -> None:
+        self.fleet, self.keys = fleet, keys
+
+    def __call__(self, k: int, k_end: int) -> int:
+        f = self.fleet
+        return run_fleet(f.states, f.net, k, k_end, False, f.net_at)
+
+
+class EventFleet:
+    """Event mode's stretch of a fleet: period by period, each relay's period with its strategy's
+    ``decide`` called from Python (the one relay's :class:`~relaysim.engine.processes.PythonDecisions`
+    for that period), then the same network step as fused mode. The info keys are known at the
+    strategies' first decisions (``keys``: None until then)."""
+
+    def __init__(self, fleet: Fleet, strategies: list, name: str) -> None:
+        from functools import partial
+
+        from relaysim.engine.processes import PythonDecisions
+
+        self.fleet, self.keys = fleet, None
+        self.runners = []
+        for r, (w, strat) in enumerate(zip(fleet.worlds, strategies, strict=True)):
+            run = PythonDecisions(w, strat, name)
+            run.on_first_decision = partial(self._first_decision, r)
+            self.runners.append(run)
+
+    def _first_decision(self, r: int, keys: tuple[str, ...]) -> None:
+        """Relay ``r``'s strategy decided for the first time: its rows get the info columns
+        (those recorded before keep NaN there), and every relay must report the same keys."""
+        from relaysim.engine.state import set_recording, stretch_result
+
+        if self.keys is None:
+            self.keys = keys
+        elif keys != self.keys:
+            raise TypeError(f"the relays' strategies report different info keys: {self.keys} and {keys}")
+        w = self.fleet.worlds[r]
+        rows = stretch_result(w.state)[Stretch.rows]
+        trace, links = w.trace_buffers(len(keys))
+        trace[:rows] = np.nan
+        trace[:rows, : w.trace_out.shape[1]] = w.trace_out[:rows]
+        links[:rows] = w.links_out[:rows]
+        w.info = np.full(len(keys), np.nan)
+        w.trace_out, w.links_out = trace, links
+        set_recording(w.state, trace, links, w.info)
+        self.runners[r].keys = keys
+
+    def __call__(self, k: int, k_end: int) -> int:
+        f = self.fleet
+        states, net, at = f.states, f.net, f.net_at
+        for tick in range(k, k_end):
+            for st, run in zip(states, self.runners, strict=True):
+                if run(st, tick, tick + 1, False, False) != tick + 1:
+                    return tick
+            net_period(states, net, tick, at)
+        return k_end
+
+
+def fleet_control(env, fleet: Fleet, periods: int, recorder, runner, strategy_name: str):
+    """The control process of several relays: stretches of every relay in lockstep (``runner``:
+    :class:`FusedFleet` or :class:`EventFleet`) up to each block's end or the recording buffers'
+    capacity, each relay's rows to the recorder."""
     from relaysim.engine.processes import CONTROL, CSI, At, invalid_heading
     from relaysim.engine.state import INVALID_HEADING, RELAY_LOST, reset_stretch, stretch_result
 
     worlds, states = fleet.worlds, fleet.states
     lead, *_ = worlds
     every, cap, dt_us = lead.scenario.record.every_periods, lead.rows_capacity, lead.dt_us
-    recorder.start_columns(keys)
+    started = False
     yield At(env, 0, CSI)
     k = 0
     while k < periods:
@@ -206,8 +267,14 @@ def fleet_control(env, fleet: Fleet, periods: int, recorder, keys: tuple[str, ..
         for st in states:
             reset_stretch(st)
         try:
-            k_stop = run_fleet(states, fleet.net, k, k_end, False, fleet.net_at)
+            k_stop = runner(k, k_end)
         finally:
+            keys = runner.keys or ()
+            if not started:
+                recorder.start_columns(keys)
+                started = True
+            elif keys:
+                recorder.start_columns(keys)  # (adds the info columns if none were written yet)
             for r, w in enumerate(worlds):  # what was recorded, kept even when the stretch failed
                 rows = stretch_result(w.state)[Stretch.rows]
                 if rows:
@@ -222,9 +289,8 @@ def fleet_control(env, fleet: Fleet, periods: int, recorder, keys: tuple[str, ..
                 w.lost_after = k_stop + 1
                 return
             if status == INVALID_HEADING:
-                raise invalid_heading(
-                    f"{strategy_name} (relay {fleet.relay_ids[r]})", k_stop, fail_dx, fail_dy
-                )
+                who = f"{strategy_name} (relay {fleet.relay_ids[r]})"
+                raise invalid_heading(who, k_stop, fail_dx, fail_dy)
         yield At(env, (k_stop - k) * dt_us, CONTROL)
         k = k_stop
     for w in worlds:
@@ -236,9 +302,7 @@ def refuse(s) -> None:
     from relaysim.errors import ScenarioError
 
     why = None
-    if s.mode == "event":
-        why = "event mode (use mode: auto or fused, with a strategy that has a compiled kernel)"
-    elif s.channel.model != "paper":
+    if s.channel.model != "paper":
         why = f"channel model '{s.channel.model}' (the relay-to-relay links use the paper's law only)"
     elif s.csi.latency_s > 0:
         why = "CSI latency (csi.latency_s must be 0)"
@@ -290,21 +354,21 @@ def simulate_fleet(s, *, out_dir, progress, run_id, options):
                 raise StrategyLoadError(f"strategy '{name}' cannot run this scenario: {exc}") from exc
             except PLUGIN_ERRORS as exc:
                 raise StrategyRuntimeError(name, 0, f"reset() raised {type(exc).__name__}: {exc}") from exc
-            mode, _ = R.choose_mode(view, strat, name)
-            if mode != "fused":
-                raise StrategyLoadError(
-                    f"strategy '{name}' has no compiled kernel: several relays run in fused mode only for now"
-                )
-            world, keys = R.build_world(view, strat, name, "fused", relay_index=r, network=True)
+            mode, reason = R.choose_mode(view, strat, name)
+            world, keys = R.build_world(view, strat, name, mode, relay_index=r, network=True)
             if world.replan is not None:
-                raise StrategyLoadError(f"strategy '{name}' replans in Python: not with several relays yet")
+                raise StrategyLoadError(
+                    f"strategy '{name}' replans in Python: in fused mode not with several relays yet "
+                    "(mode: event runs it)"
+                )
             worlds.append(world)
         fleet = Fleet(s, worlds, fleet_ids)
+        runner = FusedFleet(fleet, tuple(keys or ())) if mode == "fused" else EventFleet(fleet, strats, name)
         periods = s.duration.control_periods
         env = simpy.Environment()
         with ThreadPoolExecutor(1, thread_name_prefix="relaysim-motion") as pool:
             env.process(P.motion(env, fleet, periods, progress, pool if periods > BLOCK_PERIODS else None))
-            ctrl = env.process(fleet_control(env, fleet, periods, rec, tuple(keys or ()), name))
+            ctrl = env.process(fleet_control(env, fleet, periods, rec, runner, name))
             env.run(until=ctrl)
         if progress is not None:
             progress(periods)
@@ -337,8 +401,8 @@ def simulate_fleet(s, *, out_dir, progress, run_id, options):
         "strategy_distribution": origin.distribution,
         "strategy_version": origin.version,
         "n_mission_uavs": len(s.mission_uavs),
-        "mode": "fused",
-        "mode_reason": "several relays run in fused mode",
+        "mode": mode,
+        "mode_reason": reason,
         "oracle": R.wants_oracle(lead),
         "strategy_options": json.dumps(identity.options_identity(options), sort_keys=True),
     }
