@@ -514,10 +514,11 @@ class NetSum(Layout):
 
 class NetConst(Layout):
     """Private: the network's integers (relaysim.engine.fleet): the current block's first
-    period, the recording interval."""
+    period, the recording interval, whether a previous period's graph is held (1)."""
 
     BLOCK_START = auto()
     EVERY = auto()
+    HAVE_LAST = auto()
 
 
 #: The ground station's node (link) index.

@@ -26,6 +26,7 @@ import numpy as np
 from relaysim.channel import EARTH_RADIUS_M, horizon_m, law_link_mean_snr, law_of
 from relaysim.compiled import step
 from relaysim.engine.period import run_stretch
+from relaysim.engine.state import _borrowed
 from relaysim.layout import (
     GS_NODE,
     ChannelParam,
@@ -40,7 +41,7 @@ from relaysim.layout import (
     TraceNetwork,
     VehSlot,
 )
-from relaysim.network import Scratch, network_rates
+from relaysim.network import Scratch, associate, network_rates
 from relaysim.rates import mode_of
 
 
@@ -61,6 +62,11 @@ class Net(NamedTuple):
     sums: np.ndarray  # NetSum slots
     geo: np.ndarray  # (3,) scratch: a relay pair's geometry (LinkGeo, one link)
     work: Scratch
+    # The previous period's graph and its metrics (NetSum order): an unchanged graph has them.
+    prev_rates: np.ndarray  # (K, N)
+    prev_relay: np.ndarray  # (K, K)
+    prev_serving: np.ndarray  # (N,) int
+    last: np.ndarray  # NetSum slots
 
 
 @step
@@ -84,9 +90,10 @@ def net_period(states, net, tick, net_at):
             rb, zb = states[b].relay, states[b].veh[VehSlot.Z0]
             dz = za - zb
             geo[LinkGeo.DZ2] = dz * dz  # one link's LinkGeo blocks
-            geo[LinkGeo.CHORD] = 4.0 * (EARTH_RADIUS_M + za) * (EARTH_RADIUS_M + zb)
-            reach = horizon_m(za) + horizon_m(zb)
-            geo[LinkGeo.HORIZON2] = reach * reach
+            if law.sphere:
+                geo[LinkGeo.CHORD] = 4.0 * (EARTH_RADIUS_M + za) * (EARTH_RADIUS_M + zb)
+                reach = horizon_m(za) + horizon_m(zb)
+                geo[LinkGeo.HORIZON2] = reach * reach
             dx, dy = rb[RelaySlot.X0] - ra[RelaySlot.X0], rb[RelaySlot.Y0] - ra[RelaySlot.Y0]
             h, d = law_link_mean_snr(dx, dy, 0, median, geo, law, chan)
             h *= net.fade[j, p]
@@ -97,9 +104,17 @@ def net_period(states, net, tick, net_at):
             net.relay_rates[a, b] = rate
             net.relay_rates[b, a] = rate
             p += 1
-    flow, fair, available = network_rates(
-        net.csi, net.node_rates, net.relay_rates, net.ground, net.serving, net.node_out, net.work
-    )
+    # NOTE: the metrics depend on the rates and on who serves whom only; the graph seldom changes
+    # from one period to the next (rates are a table's few values), and then they are the last.
+    associate(net.csi, net.node_rates, net.serving)
+    if not same_graph(net):
+        flow, fair, available = network_rates(
+            net.csi, net.node_rates, net.relay_rates, net.ground, net.serving, net.node_out, net.work
+        )
+        net.last[NetSum.flow], net.last[NetSum.fair] = flow, fair
+        net.last[NetSum.available] = 1.0 if available else 0.0
+    flow, fair = net.last[NetSum.flow], net.last[NetSum.fair]
+    available = net.last[NetSum.available] == 1.0
     net.sums[NetSum.flow] += flow
     net.sums[NetSum.fair] += fair
     net.sums[NetSum.available] += 1.0 if available else 0.0
@@ -114,11 +129,58 @@ def net_period(states, net, tick, net_at):
 
 
 @step
+def same_graph(net) -> bool:
+    """Whether this period's rates and serving relays are the previous period's (then made the
+    previous for the next)."""
+    same = net.ints[NetConst.HAVE_LAST] == 1
+    net.ints[NetConst.HAVE_LAST] = 1
+    k_relays, n = net.node_rates.shape
+    for i in range(n):
+        if net.serving[i] != net.prev_serving[i]:
+            same = False
+        net.prev_serving[i] = net.serving[i]
+        for r in range(k_relays):
+            if net.node_rates[r, i] != net.prev_rates[r, i]:
+                same = False
+            net.prev_rates[r, i] = net.node_rates[r, i]
+    for a in range(k_relays):
+        for b in range(k_relays):
+            if net.relay_rates[a, b] != net.prev_relay[a, b]:
+                same = False
+            net.prev_relay[a, b] = net.relay_rates[a, b]
+    return same
+
+
+@step
+def borrowed_net(net):
+    """``net`` with borrowed views of its arrays (relaysim.engine.state._borrowed): passed from
+    step to step every period, owned arrays would cost two atomic reference counts each."""
+    b, w = _borrowed, net.work
+    work = Scratch(
+        b(w.width),
+        b(w.hops),
+        b(w.toward),
+        b(w.done),
+        b(w.room),
+        b(w.users),
+        b(w.full),
+        b(w.route),
+        b(w.active),
+    )
+    return Net(
+        b(net.fade), b(net.ints), b(net.chan), b(net.table), net.range_m, b(net.csi), b(net.node_rates),
+        b(net.relay_rates), b(net.ground), b(net.serving), b(net.node_out), b(net.sums), b(net.geo), work,
+        b(net.prev_rates), b(net.prev_relay), b(net.prev_serving), b(net.last),
+    )  # fmt: skip
+
+
+@step
 def run_fleet(states, net, k, k_end, skip_csi, net_at):
     """Periods ``k .. k_end-1`` of every relay (each relay's period, then the network step);
     ``skip_csi``: the CSI phase of ``k`` has run (each relay's period runs its own CSI phase
     first, as a one-relay stretch does). Stops after a period in which a relay's
     decision was invalid or a relay was lost. Returns the first period not run."""
+    net = borrowed_net(net)  # the caller's arrays stay alive for the call
     tick = k
     while tick < k_end:
         for r in range(len(states)):
@@ -156,6 +218,7 @@ class Fleet:
             np.ones((0, max(pairs, 1))), ints, lead.channel.params, lead.table, float(lead.channel.range_m),
             np.zeros((k, n)), np.zeros((k, n)), np.zeros((k, k)), ground, np.zeros(n, dtype=np.int64),
             np.zeros(n), np.zeros(len(NetSum)), np.zeros(len(LinkGeo)), scratch(k, n),
+            np.zeros((k, n)), np.zeros((k, k)), np.zeros(n, dtype=np.int64), np.zeros(len(NetSum)),
         )  # fmt: skip
         self.states = tuple(w.state for w in worlds)
         self.net_at = network_at_of(lead)
