@@ -265,10 +265,13 @@ def run(
 ):  # fmt: skip
     """Run one strategy on a scenario and write the results.
 
-    SCENARIO is a YAML file or the name of a bundled scenario (default, mesh-s2, paper-s1,
-    paper-s2, paper-s2-migrating, paper-s2-p528, paper-s2-weighted, paper-s2-wind, paper-s3,
-    solar-24h-summer, solar-24h-winter, solar-24h-winter-wind); without it the bundled default
-    runs.
+    SCENARIO is a YAML file or the name of a bundled scenario; without it the bundled default
+    runs. The bundled ones:
+
+    \b
+    default, mesh-s2, paper-s1, paper-s2, paper-s2-migrating, paper-s2-p528,
+    paper-s2-weighted, paper-s2-wind, paper-s3, solar-24h-summer, solar-24h-winter,
+    solar-24h-winter-wind
     """
     from relaysim.loading import find_scenario
 
