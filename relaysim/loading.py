@@ -412,6 +412,14 @@ def scenario_from_dict(
     """Validate a raw scenario document (through JSON: see ``relaysim.scenario._Model``). An
     error inside a key path of ``overridden`` (``--set`` keys) is reported as that override's,
     not ``source``'s."""
+    if isinstance(raw, dict) and isinstance(raw.get("relays"), list):
+        for key in overridden:
+            if key == "relay" or key.startswith("relay."):
+                rest = key.partition(".")[2] or "..."
+                raise ScenarioError(
+                    f"--set {key}: this scenario has relays, which replace relay: set relays.N.{rest} "
+                    "(N from 0) instead"
+                )
     try:
         text = json.dumps(first_relay(raw), allow_nan=True)
     except (TypeError, ValueError) as exc:

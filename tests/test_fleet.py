@@ -191,3 +191,12 @@ def test_a_replay_draws_every_relay_of_every_strategy(tmp_path):
     trace = pd.read_parquet(tmp_path / "trace").set_index(["relay", "tick"])
     assert f["relays"][1]["x"] == trace.relay_x_m[("uav-side", 300)]
     assert f["relays"][0]["flow"] == trace.network_flow_bps[("gs-side", 300)]  # the network's
+
+
+def test_a_relay_override_on_a_fleet_says_where_to_set_it():
+    with pytest.raises(
+        ScenarioError, match=r"--set relay.speed_mps: this scenario has relays.*relays.N.speed_mps"
+    ):
+        load_scenario(find_scenario("mesh-s2"), ["relay.speed_mps=30"])
+    s = load_scenario(find_scenario("mesh-s2"), ["relays.1.speed_mps=30"])
+    assert [r.speed_mps for r in s.fleet] == [25.0, 30.0] and s.for_relay(1).relay.speed_mps == 30.0
