@@ -377,9 +377,9 @@ def paired_table(
     base = strategies[0] if baseline is None else baseline
     per_seed = summary.pivot_table(index="seed", columns="strategy", values=mean_col)
     oracle = _oracle_flags(summary)
-    columns = list(trace.columns)  # a DataFrame's, or TableRuns' (a property)
+    fleet = "n_relays" in summary.columns and summary.n_relays.fillna(1).max() > 1
     combine = None
-    if "relay" in columns:  # several relays: a row a relay and tick (docs/model.md, "Several relays")
+    if fleet:  # several relays: a row a relay and tick (docs/model.md, "Several relays")
         if trace_col != TraceBase.throughput_bps.name:  # the network's, the same in every relay's row
             trace_col = f"network_{trace_col}"
         combine = "sum" if trace_col == TraceBase.throughput_bps.name else "first"

@@ -427,7 +427,11 @@ def scenario_from_dict(
     try:
         return Scenario.model_validate_json(text)
     except ValidationError as exc:
-        raise ScenarioError(_first_error(exc, source, overridden)) from None
+        message = _first_error(exc, source, overridden)
+        if isinstance(raw, dict) and isinstance(raw.get("relays"), list):
+            # With relays, the relay is the first of them (first_relay): name that.
+            message = re.sub(r"\brelay\.", "relays[0].", message)
+        raise ScenarioError(message) from None
 
 
 def _branch(err: Any) -> str | None:

@@ -283,6 +283,8 @@ def load_results(path: str | Path = "results", filter=None, tables=LOADABLE) -> 
     links = loaded["links"]
     if not links.empty and names is not None and not names.empty:
         keys = [*PARTITIONS, "link"]
+        if "relay" in links.columns and "relay" in names.columns:  # several relays: a row per relay and link
+            keys.append("relay")
         loaded["links"] = links.merge(names[[*keys, "node"]], on=keys, how="left")
     runs = read_manifests(root) if "runs" in chosen else pd.DataFrame(columns=_RUN_COLUMNS)
     return Results(**loaded, runs=runs)

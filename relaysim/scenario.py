@@ -498,6 +498,20 @@ class Scenario(_Model):
             params[name] = {**params.get(name, {}), **over}
         return self.model_copy(update={"relay": fr.as_relay(), "strategy_params": params})
 
+    def _fleet_limits(self) -> None:
+        """ValueError for what several relays cannot do yet (docs/model.md, "Several relays")."""
+        if len(self.relays or ()) < 2:
+            return
+        why = None
+        if self.channel.model != "paper":
+            why = f"channel model '{self.channel.model}' (the relay-to-relay links use the paper's law only)"
+        elif self.csi.latency_s > 0:
+            why = "CSI latency (csi.latency_s must be 0)"
+        elif self.csi.period_s is not None and self.csi.allow_unaligned_period:
+            why = "CSI instants between control ticks (csi.allow_unaligned_period)"
+        if why is not None:
+            raise ValueError(f"several relays do not run with {why} yet")
+
     @model_validator(mode="after")
     def _cross_checks(self) -> Scenario:
         if self.relays is not None:
@@ -506,6 +520,7 @@ class Scenario(_Model):
                 raise ValueError(f"relays ids must be unique, got {rids}")
             if self.relay != self.relays[0].as_relay():
                 raise ValueError("with relays, relay is the first of them (relays replaces relay)")
+            self._fleet_limits()
             for r in range(1, len(self.relays)):  # every relay-dependent check, for each relay
                 try:
                     self.for_relay(r).model_copy(update={"relays": None})._cross_checks()

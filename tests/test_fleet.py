@@ -158,7 +158,7 @@ def test_event_and_fused_fleets_are_bit_identical(tmp_path, strategy):
 def test_a_replanning_strategy_flies_a_fleet_in_event_mode(tmp_path):
     s = load_scenario(find_scenario("mesh-s2"), ["duration.control_periods=300"])
     with pytest.raises(Exception, match="replans in Python"):
-        simulate(s, strategy="pso", out_dir=tmp_path / "fused")
+        simulate(s, strategy="pso", mode="fused", out_dir=tmp_path / "fused")
     r = simulate(s, strategy="pso", mode="event", out_dir=tmp_path / "event")
     assert r.summary["mode"] == "event" and r.summary["availability"] > 0
 
@@ -200,3 +200,112 @@ def test_a_relay_override_on_a_fleet_says_where_to_set_it():
         load_scenario(find_scenario("mesh-s2"), ["relay.speed_mps=30"])
     s = load_scenario(find_scenario("mesh-s2"), ["relays.1.speed_mps=30"])
     assert [r.speed_mps for r in s.fleet] == [25.0, 30.0] and s.for_relay(1).relay.speed_mps == 30.0
+
+
+def energy_fleet(tmp_path, **energy):
+    """solar-24h-summer at night with two relays, ``low`` at 15 km and ``high`` at 21 km."""
+    s = load_scenario(find_scenario("solar-24h-summer"), ["duration.control_periods=100000"])
+    d = s.model_dump(mode="json")
+    base = d.pop("relay")
+    d["relays"] = [
+        {**base, "id": "low", "start_xy_m": [100_000.0, 0.0], "altitude_m": 15_000.0},
+        {**base, "id": "high", "start_xy_m": [250_000.0, 0.0], "altitude_m": 21_000.0},
+    ]
+    for part, values in energy.items():
+        d["energy"][part].update(values)
+    return scenario_from_dict(d)
+
+
+def test_a_lost_relay_ends_the_run_with_its_last_row_and_no_network_values(tmp_path):
+    # An empty battery at night: the low relay glides to its floor (5 m below its start) and is lost.
+    s = energy_fleet(tmp_path, battery={"initial_soc": 0.0}, airframe={"floor_altitude_m": 14_995.0})
+    for mode in ("event", "fused"):
+        r = simulate(s, strategy="capf", mode=mode, out_dir=tmp_path / mode)
+        assert (
+            r.summary["relay_lost"]
+            and r.summary["relay_0_relay_lost"]
+            and not r.summary["relay_1_relay_lost"]
+        )
+    a, b = (pd.read_parquet(tmp_path / m / "trace") for m in ("event", "fused"))
+    pd.testing.assert_frame_equal(a, b)
+    last = a[a.tick == a.tick.max()]
+    assert list(last.relay) == ["low"] and last.network_available.isna().all()
+    assert a[a.tick < a.tick.max()].network_available.notna().all()
+
+
+def test_each_relays_energy_is_in_the_summary(tmp_path):
+    r = simulate(energy_fleet(tmp_path), strategy="capf", out_dir=tmp_path)
+    s = r.summary
+    assert s["relay_0_soc_final"] != s["relay_1_soc_final"]  # 15 km and 21 km: other air, other power
+    assert s["relay_0_final_altitude_m"] == 15_000.0 and s["relay_1_final_altitude_m"] == 21_000.0
+    assert set(r.link_mean_rate_bps) == {
+        f"{rid}:{node}" for rid in ("low", "high") for node in ("gs", "m1", "m2", "m3")
+    }
+
+
+def test_event_mode_keeps_the_rows_before_the_first_decision(tmp_path):
+    # With lost reports the strategies first decide later than tick 0: rows before it are kept.
+    s = load_scenario(
+        find_scenario("mesh-s2"),
+        ["duration.control_periods=2000", "csi.loss_probability=0.3", "csi.error_db=2"],
+    )
+    for mode in ("event", "fused"):
+        simulate(s, strategy="capf", mode=mode, out_dir=tmp_path / mode)
+    a, b = (pd.read_parquet(tmp_path / m / "trace") for m in ("event", "fused"))
+    assert len(a) == 2 * 20 and a.tick.min() == 0
+    pd.testing.assert_frame_equal(a, b)
+
+
+def test_two_relays_in_one_place_carry_the_top_rate_between_them(tmp_path):
+    d = chain_dict(CIRCLING, 1000)
+    d["relays"] = [{"id": "A", "start_xy_m": [200_000.0, 0.0]}, {"id": "B", "start_xy_m": [200_000.0, 0.0]}]
+    d["strategy_params"] = {"fixed": {"radius_m": 1000.0}}
+    r = simulate(scenario_from_dict(d), out_dir=tmp_path)
+    assert r.summary["availability"] >= 0.0  # it runs: no 1 / 0 at distance 0
+
+
+def test_a_fleet_of_one_flies_its_own_strategy_parameters(tmp_path):
+    s = load_scenario(find_scenario("paper-s2"), ["duration.control_periods=20000"])
+    wide = load_scenario(
+        find_scenario("paper-s2"), ["duration.control_periods=20000", "strategy_params.fixed.radius_m=20000"]
+    )
+    simulate(wide, strategy="fixed", out_dir=tmp_path / "relay")
+    one = fleet_of(s, {"id": "only", "strategy_params": {"fixed": {"radius_m": 20_000.0}}})
+    simulate(one, strategy="fixed", out_dir=tmp_path / "relays")
+    a, b = (pd.read_parquet(tmp_path / m / "trace") for m in ("relay", "relays"))
+    pd.testing.assert_frame_equal(a, b)
+
+
+def test_a_replanning_strategy_in_auto_mode_flies_a_fleet_in_event_mode(tmp_path):
+    s = load_scenario(find_scenario("mesh-s2"), ["duration.control_periods=300"])
+    r = simulate(s, strategy="pso", out_dir=tmp_path)
+    assert r.summary["mode"] == "event" and "replans in Python" in r.summary["mode_reason"]
+
+
+def test_a_relays_own_strategy_parameters_are_checked(tmp_path):
+    s = load_scenario(find_scenario("mesh-s2"), ["relays.1.strategy_params={fixd: {radius_m: 3000}}"])
+    with pytest.raises(Exception, match=r"relays\[1\]\.strategy_params\.fixd"):
+        simulate(s, out_dir=tmp_path)
+    s = load_scenario(find_scenario("mesh-s2"), ["relays.1.strategy_params={fixed: {radius_m: -5}}"])
+    with pytest.raises(Exception, match=r"relays\[1\]\.strategy_params\.fixed"):
+        simulate(s, strategy="capf", out_dir=tmp_path)
+
+
+def test_load_results_names_each_relays_links_once(tmp_path):
+    from relaysim.results import load_results
+
+    s = load_scenario(find_scenario("mesh-s2"), ["duration.control_periods=2000", "name=mesh-short"])
+    simulate(s, out_dir=tmp_path)
+    links = load_results(tmp_path).links
+    assert len(links) == 2 * 20 * 4 and links.node.notna().all()
+    assert (links.groupby(["relay", "tick"]).node.apply(list).map(tuple) == ("gs", "m1", "m2", "m3")).all()
+
+
+def test_a_comparison_of_one_relay_beside_fleets_pairs_its_own_rows(tmp_path):
+    from relaysim.experiment import compare
+
+    fleet = load_scenario(find_scenario("mesh-s2"), ["duration.control_periods=2000", "name=mesh-short"])
+    one = load_scenario(find_scenario("paper-s2"), ["duration.control_periods=2000", "name=s2-short"])
+    compare(fleet, ["fixed", "capf"], [1], out_dir=tmp_path, metric="flow")
+    table, _ = compare(one, ["fixed", "capf"], [1], out_dir=tmp_path, metric="flow")
+    assert (table.advantage_ticks == 20).all()

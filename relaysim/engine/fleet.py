@@ -38,6 +38,7 @@ from relaysim.layout import (
     RelaySlot,
     Stretch,
     Sum,
+    TraceBase,
     TraceNetwork,
     VehSlot,
 )
@@ -95,7 +96,11 @@ def net_period(states, net, tick, net_at):
                 reach = horizon_m(za) + horizon_m(zb)
                 geo[LinkGeo.HORIZON2] = reach * reach
             dx, dy = rb[RelaySlot.X0] - ra[RelaySlot.X0], rb[RelaySlot.Y0] - ra[RelaySlot.Y0]
-            h, d = law_link_mean_snr(dx, dy, 0, median, geo, law, chan)
+            h, d = (
+                (math.inf, 0.0)
+                if dx == dy == 0.0 and dz == 0.0
+                else law_link_mean_snr(dx, dy, 0, median, geo, law, chan)
+            )  # two relays in one place: no path loss at all (the law's 1 / d^2 has no value)
             h *= net.fade[j, p]
             rate = 0.0
             m = mode_of(h, table)
@@ -152,6 +157,18 @@ def same_graph(net) -> bool:
 
 
 @step
+def unflown_network(st, tick, net_at):
+    """The period ``tick`` stopped at relay ``st`` (lost, or an invalid decision) before the
+    network step: its row of that period, if it recorded one, has no network values (NaN)."""
+    if st.rows > 0:
+        row = st.trace_out[st.rows - 1]
+        if row[TraceBase.tick] == tick:
+            row[net_at + TraceNetwork.network_flow_bps] = math.nan
+            row[net_at + TraceNetwork.network_fair_bps] = math.nan
+            row[net_at + TraceNetwork.network_available] = math.nan
+
+
+@step
 def borrowed_net(net):
     """``net`` with borrowed views of its arrays (relaysim.engine.state._borrowed): passed from
     step to step every period, owned arrays would cost two atomic reference counts each."""
@@ -186,6 +203,7 @@ def run_fleet(states, net, k, k_end, skip_csi, net_at):
         for r in range(len(states)):
             st = states[r]
             if run_stretch(st, tick, tick + 1, skip_csi and tick == k, False) != tick + 1:
+                unflown_network(st, tick, net_at)
                 return tick
         net_period(states, net, tick, net_at)
         tick += 1
@@ -284,7 +302,7 @@ class EventFleet:
     def _first_decision(self, r: int, keys: tuple[str, ...]) -> None:
         """Relay ``r``'s strategy decided for the first time: its rows get the info columns
         (those recorded before keep NaN there), and every relay must report the same keys."""
-        from relaysim.engine.state import set_recording, stretch_result
+        from relaysim.engine.state import set_recording, set_rows, stretch_result
 
         if self.keys is None:
             self.keys = keys
@@ -299,6 +317,7 @@ class EventFleet:
         w.info = np.full(len(keys), np.nan)
         w.trace_out, w.links_out = trace, links
         set_recording(w.state, trace, links, w.info)
+        set_rows(w.state, rows)  # the rows recorded before it, kept
         self.runners[r].keys = keys
 
     def __call__(self, k: int, k_end: int) -> int:
@@ -307,6 +326,7 @@ class EventFleet:
         for tick in range(k, k_end):
             for st, run in zip(states, self.runners, strict=True):
                 if run(st, tick, tick + 1, False, False) != tick + 1:
+                    unflown_network(st, tick, at)
                     return tick
             net_period(states, net, tick, at)
         return k_end
@@ -360,21 +380,6 @@ def fleet_control(env, fleet: Fleet, periods: int, recorder, runner, strategy_na
         w.periods_done = periods
 
 
-def refuse(s) -> None:
-    """A one-line ScenarioError for what several relays cannot do yet."""
-    from relaysim.errors import ScenarioError
-
-    why = None
-    if s.channel.model != "paper":
-        why = f"channel model '{s.channel.model}' (the relay-to-relay links use the paper's law only)"
-    elif s.csi.latency_s > 0:
-        why = "CSI latency (csi.latency_s must be 0)"
-    elif s.csi.period_s is not None and s.csi.allow_unaligned_period:
-        why = "CSI instants between control ticks (csi.allow_unaligned_period)"
-    if why is not None:
-        raise ScenarioError(f"relays: several relays do not run with {why} yet")
-
-
 def simulate_fleet(s, *, out_dir, progress, run_id, options):
     """A run of several relays (see the module docstring); what :func:`~relaysim.engine.run.simulate`
     returns."""
@@ -392,7 +397,6 @@ def simulate_fleet(s, *, out_dir, progress, run_id, options):
     from relaysim.layout import trace_columns
     from relaysim.recorder import Recorder
 
-    refuse(s)
     name = s.strategy
     origin = registry.info(name)
     fleet_ids = [r.id for r in s.fleet]
@@ -409,21 +413,30 @@ def simulate_fleet(s, *, out_dir, progress, run_id, options):
     rec.open()
     started = time.perf_counter()
     try:
-        worlds, keys = [], ()
-        for r, (view, strat) in enumerate(zip(views, strats, strict=True)):
+        for view, strat in zip(views, strats, strict=True):
             try:
                 strat.reset(R.make_context(view, oracle=R.wants_oracle(strat)))
             except ValueError as exc:
                 raise StrategyLoadError(f"strategy '{name}' cannot run this scenario: {exc}") from exc
             except PLUGIN_ERRORS as exc:
                 raise StrategyRuntimeError(name, 0, f"reset() raised {type(exc).__name__}: {exc}") from exc
-            mode, reason = R.choose_mode(view, strat, name)
+        mode, reason = R.choose_mode(s, lead, name)
+        worlds, keys = [], ()
+        for r, (view, strat) in enumerate(zip(views, strats, strict=True)):
             world, keys = R.build_world(view, strat, name, mode, relay_index=r, network=True)
             if world.replan is not None:
-                raise StrategyLoadError(
-                    f"strategy '{name}' replans in Python: in fused mode not with several relays yet "
-                    "(mode: event runs it)"
-                )
+                if s.mode == "fused":
+                    raise StrategyLoadError(
+                        f"strategy '{name}' replans in Python: in fused mode not with several relays yet "
+                        "(mode: auto or event runs it)"
+                    )
+                mode, reason = "event", "several relays: a strategy that replans in Python runs in event mode"
+                worlds = []
+                for q, (v, st) in enumerate(zip(views, strats, strict=True)):
+                    world, _ = R.build_world(v, st, name, mode, relay_index=q, network=True)
+                    worlds.append(world)
+                keys = None
+                break
             worlds.append(world)
         fleet = Fleet(s, worlds, fleet_ids)
         runner = FusedFleet(fleet, tuple(keys or ())) if mode == "fused" else EventFleet(fleet, strats, name)
@@ -469,6 +482,12 @@ def simulate_fleet(s, *, out_dir, progress, run_id, options):
         "oracle": R.wants_oracle(lead),
         "strategy_options": json.dumps(identity.options_identity(options), sort_keys=True),
     }
+    # Each relay's energy and wind figures, as relay_<index>_<figure> (index in relays order).
+    for r, w in enumerate(worlds):
+        for key, value in {**R.energy_summary(w), **R.wind_summary(w)}.items():
+            summary[f"relay_{r}_{key}"] = value
+    if energy_on:
+        summary["relay_lost"] = any(w.lost_after is not None for w in worlds)
     link_mean = np.stack([w.links[LinkRow.RATE_SUM] / periods for w in worlds])
     rec.close(summary, {"mean_rate_bps": link_mean})
     return R.RunResult(
@@ -478,7 +497,11 @@ def simulate_fleet(s, *, out_dir, progress, run_id, options):
         periods=periods,
         mean_throughput_bps=psi,
         mean_planned_throughput_bps=planned,
-        link_mean_rate_bps=dict(zip(s.node_ids, link_mean.sum(axis=0).tolist(), strict=True)),
+        link_mean_rate_bps={
+            f"{rid}:{node}": float(link_mean[r, i])
+            for r, rid in enumerate(fleet_ids)
+            for i, node in enumerate(s.node_ids)
+        },
         wall_s=wall,
         out_dir=Path(out_dir),
         summary=summary,

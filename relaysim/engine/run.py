@@ -146,18 +146,23 @@ def check_strategy_params(s: Scenario) -> None:
     """Build every strategy the scenario gives parameters for, so a bad parameter of a strategy
     that is not the one being run is reported too (one line naming the key). Names that would
     import a module are skipped: only the command line may ask for those."""
-    for name, params in s.strategy_params.items():
-        if ":" in name and name != s.strategy:
-            continue
-        try:
-            factory = registry.load(name)
-            if getattr(factory, "command_line_only", ()):
-                # Built only with code the command line gives (a policy): check what files may.
-                registry.refuse_code_params(name, factory, params)
+    places = [("strategy_params", s.strategy_params, lambda name: s.params_for(name))]
+    for r, fr in enumerate(s.relays or ()):  # several relays: each relay's own, merged
+        places.append((f"relays[{r}].strategy_params", fr.strategy_params, s.for_relay(r).params_for))
+    for where, given, merged in places:
+        for name in given:
+            if ":" in name and name != s.strategy:
                 continue
-            registry.create(name, params)
-        except (StrategyLoadError, StrategyNotFoundError) as exc:
-            raise type(exc)(f"strategy_params.{name}: {exc}") from None
+            params = merged(name)
+            try:
+                factory = registry.load(name)
+                if getattr(factory, "command_line_only", ()):
+                    # Built only with code the command line gives (a policy): check what files may.
+                    registry.refuse_code_params(name, factory, params)
+                    continue
+                registry.create(name, params)
+            except (StrategyLoadError, StrategyNotFoundError) as exc:
+                raise type(exc)(f"{where}.{name}: {exc}") from None
 
 
 def simulate(
@@ -184,6 +189,8 @@ def simulate(
     """
     s = with_run_settings(scenario, strategy, seed, mode)
     check_strategy_params(s)
+    if s.relays is not None and len(s.relays) == 1:
+        s = s.for_relay(0)  # a fleet of one: its relay's own strategy parameters, today's run
     if len(s.fleet) > 1:
         from relaysim.engine.fleet import simulate_fleet
 

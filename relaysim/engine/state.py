@@ -326,6 +326,12 @@ def _set_recording(st, trace_out, links_out, info):
 
 
 @step
+def set_rows(st, rows):
+    """The rows recorded so far in this stretch (kept across new buffers that hold them)."""
+    st.rows = rows
+
+
+@step
 def reset_stretch(st):
     """Start a stretch: no rows recorded, no reports measured, status OK."""
     st.rows, st.measured, st.status, st.replan_stop = 0, 0, 0, False
