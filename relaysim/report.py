@@ -164,6 +164,20 @@ def spectrum_points(
     return freqs[starts], np.maximum.reduceat(power, starts)
 
 
+def _warn_fleets(names: list[str]) -> None:
+    """Say which scenarios of several relays the report leaves out."""
+    import warnings
+
+    from relaysim.results import ResultsWarning
+
+    warnings.warn(
+        f"the report does not draw several relays yet, so it leaves out {', '.join(names)} "
+        "(relaysim view replays them; relaysim compare and query read them)",
+        ResultsWarning,
+        stacklevel=3,
+    )
+
+
 def build_report(
     results: str | Path, out_dir: str | Path, baseline: str | None = None, metric: str = "psi"
 ) -> Path:
@@ -191,6 +205,11 @@ def build_report(
     # Only scenarios with both a summary and a trace can be drawn (a foreign or skipped file
     # can leave one without the other).
     scenarios = sorted(set(summary.scenario) & {scenario for scenario, _, _ in runs})
+    if "n_relays" in summary.columns:  # several relays: not drawn yet (relaysim view replays them)
+        fleets = set(summary.scenario[summary.n_relays.fillna(1) > 1])
+        if fleets:
+            _warn_fleets(sorted(fleets))
+        scenarios = [sc for sc in scenarios if sc not in fleets]
     if not scenarios:
         raise ResultsError(f"{results}: no scenario has both a summary and a trace to report on")
     summary = summary[summary.scenario.isin(scenarios)]

@@ -309,3 +309,18 @@ def test_a_comparison_of_one_relay_beside_fleets_pairs_its_own_rows(tmp_path):
     compare(fleet, ["fixed", "capf"], [1], out_dir=tmp_path, metric="flow")
     table, _ = compare(one, ["fixed", "capf"], [1], out_dir=tmp_path, metric="flow")
     assert (table.advantage_ticks == 20).all()
+
+
+def test_the_report_leaves_fleets_out_and_says_so(tmp_path):
+    pytest.importorskip("matplotlib")
+    from relaysim.report import build_report
+    from relaysim.results import ResultsWarning
+
+    fleet = load_scenario(find_scenario("mesh-s2"), ["duration.control_periods=2000", "name=mesh-short"])
+    one = load_scenario(find_scenario("paper-s2"), ["duration.control_periods=2000", "name=s2-short"])
+    for s in (fleet, one):
+        simulate(s, strategy="fixed", out_dir=tmp_path / "r")
+    with pytest.warns(ResultsWarning, match="leaves out mesh-short"):
+        page = build_report(tmp_path / "r", tmp_path / "report")
+    html = page.read_text()
+    assert "s2-short" in html and "mesh-short" not in html
