@@ -317,14 +317,15 @@ def _live_view(s, strategy: str, live: bool, pace, host: str, port: int):
 
 
 def _linger(view) -> None:
-    """Keep the live view's page until Ctrl-C, once the run is over."""
-    err.print(
-        f"live view: the run is over; its page stays at {view.url} until Ctrl-C",
-        highlight=False,
-        markup=False,
-        soft_wrap=True,
-    )
+    """Keep the live view's page until Ctrl-C, once the run is over (said inside the ``try``, so
+    a Ctrl-C the moment it is read is caught too)."""
     try:
+        err.print(
+            f"live view: the run is over; its page stays at {view.url} until Ctrl-C",
+            highlight=False,
+            markup=False,
+            soft_wrap=True,
+        )
         while True:
             time.sleep(3600)
     except KeyboardInterrupt:

@@ -309,12 +309,13 @@ def test_the_cli_serves_the_run_and_leaves_quietly_on_ctrl_c(tmp_path):
     p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=os.environ)
     url = None
     lines = []
-    deadline = time.time() + 120
-    while time.time() < deadline:
+    while True:  # (a cold numba cache can take minutes on a busy machine: no deadline but its exit)
         line = p.stderr.readline()
         lines.append(line)
         if "its page stays at" in line:
             url = line.split("stays at ", 1)[1].split()[0]
+            break
+        if not line and p.poll() is not None:
             break
     assert url is not None, "".join(lines)
     assert "live view: http://127.0.0.1:" in "".join(lines)
