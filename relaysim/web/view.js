@@ -111,9 +111,10 @@ function drawMap() {
   ctx.strokeStyle = "#444"; ctx.fillStyle = "#444"; ctx.font = "12px system-ui";
   ctx.beginPath(); ctx.moveTo(w - 20 - km * scale, h - 20); ctx.lineTo(w - 20, h - 20); ctx.stroke();
   ctx.fillText(`${km / 1000} km`, w - 20 - km * scale, h - 26);
-  // Node paths and the relays' trails.
-  ctx.strokeStyle = "rgba(0,0,0,0.15)";
-  for (const t of view.nodeTrails.slice(1)) polyline(ctx, t, X, Y);
+  // Node paths, as dots where they were seen (frames can be far apart in a replay: lines
+  // between them would cut across the paths), and the relays' trails.
+  ctx.fillStyle = "rgba(0,0,0,0.25)";
+  for (const t of view.nodeTrails.slice(1)) for (const p of t) ctx.fillRect(X(p[0]) - 0.75, Y(p[1]) - 0.75, 1.5, 1.5);
   view.trails.forEach((t, i) => {
     ctx.strokeStyle = RELAY_COLOURS[i % RELAY_COLOURS.length] + "88"; polyline(ctx, t, X, Y);
   });
