@@ -24,7 +24,7 @@ from typing import NamedTuple
 import numpy as np
 
 from relaysim.channel import EARTH_RADIUS_M, horizon_m, law_link_mean_snr, law_of
-from relaysim.compiled import step
+from relaysim.compiled import kernel, step
 from relaysim.engine.period import run_stretch
 from relaysim.engine.state import _borrowed
 from relaysim.layout import (
@@ -70,7 +70,7 @@ class Net(NamedTuple):
     last: np.ndarray  # NetSum slots
 
 
-@step
+@kernel
 def net_period(states, net, tick, net_at):
     """The network step of ``tick``, after every relay flew it (see the module docstring)."""
     k_relays = len(states)
@@ -133,7 +133,7 @@ def net_period(states, net, tick, net_at):
                 row[net_at + TraceNetwork.network_available] = 1.0 if available else 0.0
 
 
-@step
+@kernel
 def same_graph(net) -> bool:
     """Whether this period's rates and serving relays are the previous period's (then made the
     previous for the next)."""
@@ -156,7 +156,7 @@ def same_graph(net) -> bool:
     return same
 
 
-@step
+@kernel
 def unflown_network(st, tick, net_at):
     """The period ``tick`` stopped at relay ``st`` (lost, or an invalid decision) before the
     network step: its row of that period, if it recorded one, has no network values (NaN)."""
