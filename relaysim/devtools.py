@@ -49,7 +49,9 @@ class Browser:
         self._id = 0
 
     def __enter__(self) -> Browser:
-        self._profile = tempfile.TemporaryDirectory(prefix="relaysim-chromium-")
+        # Chromium's helper processes may still write into the profile as it exits: its removal
+        # must not fail the caller.
+        self._profile = tempfile.TemporaryDirectory(prefix="relaysim-chromium-", ignore_cleanup_errors=True)
         self._proc = subprocess.Popen(
             [self.path, "--headless=new", "--no-sandbox", "--disable-gpu", "--no-first-run",
              "--remote-debugging-port=0", f"--user-data-dir={self._profile.name}",
