@@ -40,9 +40,8 @@ PAGES = {"/": "index.html", "/index.html": "index.html", "/view.js": "view.js", 
 #: Where the page's data comes from.
 STREAM = "/stream"
 
-#: Addresses that are this machine, and the names a browser reaches them by.
+#: This machine's addresses and names: what the server binds to and a browser reaches it by.
 LOOPBACK = ("127.0.0.1", "::1", "localhost")
-LOOPBACK_NAMES = ("127.0.0.1", "::1", "localhost")
 
 _log = logging.getLogger("relaysim.live")
 _log.addHandler(logging.NullHandler())
@@ -197,7 +196,7 @@ class LiveView:
         websocket must come from the page's own origin (no other web site may read or steer
         the run). A client that is not a browser sends no Origin and is let in."""
         host = request.headers.get("Host", "")
-        if self.host in LOOPBACK and host.rsplit(":", 1)[0].strip("[]") not in LOOPBACK_NAMES:
+        if self.host in LOOPBACK and host.rsplit(":", 1)[0].strip("[]") not in LOOPBACK:
             return "this page answers only requests to 127.0.0.1 or localhost"
         origin = request.headers.get("Origin")
         if origin is not None and origin.partition("://")[2] != host:

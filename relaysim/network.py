@@ -132,8 +132,22 @@ def network_rates(
 ) -> tuple[float, float, bool]:
     """(flow, fair, available) of one period (see the module docstring); each UAV's rate in
     ``rates``."""
-    k_relays, n = csi.shape
     associate(csi, node_rates, serving)
+    return routed_rates(node_rates, relay_rates, ground, serving, rates, work)
+
+
+@kernel
+def routed_rates(
+    node_rates: np.ndarray,
+    relay_rates: np.ndarray,
+    ground: np.ndarray,
+    serving: np.ndarray,  # (N,) who serves whom, as associate filled it
+    rates: np.ndarray,
+    work: Scratch,
+) -> tuple[float, float, bool]:
+    """:func:`network_rates` once :func:`associate` has filled ``serving`` (for a caller that
+    needs the serving relays first)."""
+    k_relays, n = node_rates.shape
     width, hops, toward = work.width, work.hops, work.toward
     widest_to_ground(node_rates, relay_rates, ground, serving, width, hops, toward, work.done)
     # The links a route can use, numbered: relay-to-relay (a, b) with a < b as a * K + b, then

@@ -10,7 +10,6 @@ relay where a recorded period starts, each node where the links table puts it (`
 from __future__ import annotations
 
 import json
-import math
 import threading
 import time
 from dataclasses import dataclass
@@ -20,7 +19,7 @@ import numpy as np
 import pandas as pd
 import pyarrow.dataset as ds
 
-from relaysim.engine.frames import FRAME_HZ, Clock
+from relaysim.engine.frames import FRAME_HZ, Clock, json_number
 from relaysim.errors import ResultsError
 from relaysim.layout import TraceBase, TraceEnergy, TraceWind
 from relaysim.results import read_table, results_folder
@@ -62,12 +61,12 @@ class Replay:
                 "x": float(r["x"][i]),
                 "y": float(r["y"][i]),
                 "heading_deg": float(r["heading_deg"][i]),
-                "rates": [_number(v) for v in r["rates"][i]],
+                "rates": [json_number(v) for v in r["rates"][i]],
                 "target": None,
             }
             for name in (*SERIES, "wind_mps"):
                 if name in r:
-                    relay[name] = _number(np.mean(r[name][lo : i + 1]))
+                    relay[name] = json_number(np.mean(r[name][lo : i + 1]))
             relays.append(relay)
         return {
             "type": "frame",
@@ -80,11 +79,6 @@ class Replay:
             "relays": relays,
             "done": done,
         }
-
-
-def _number(v) -> float | None:
-    v = float(v)
-    return v if math.isfinite(v) else None
 
 
 def runs_in(root: Path) -> pd.DataFrame:

@@ -17,7 +17,6 @@ Python, with each strategy's ``decide``: the same steps, so the same results.
 
 from __future__ import annotations
 
-import json
 import math
 from typing import NamedTuple
 
@@ -41,8 +40,9 @@ from relaysim.layout import (
     TraceBase,
     TraceNetwork,
     VehSlot,
+    network_at,
 )
-from relaysim.network import Scratch, associate, network_rates
+from relaysim.network import Scratch, associate, routed_rates
 from relaysim.rates import mode_of
 
 
@@ -113,9 +113,9 @@ def net_period(states, net, tick, net_at):
     # from one period to the next (rates are a table's few values), and then they are the last.
     associate(net.csi, net.node_rates, net.serving)
     if not same_graph(net):
-        flow, fair, available = network_rates(
-            net.csi, net.node_rates, net.relay_rates, net.ground, net.serving, net.node_out, net.work
-        )
+        flow, fair, available = routed_rates(
+            net.node_rates, net.relay_rates, net.ground, net.serving, net.node_out, net.work
+        )  # (serving filled just above)
         net.last[NetSum.flow], net.last[NetSum.fair] = flow, fair
         net.last[NetSum.available] = 1.0 if available else 0.0
     flow, fair = net.last[NetSum.flow], net.last[NetSum.fair]
@@ -239,7 +239,7 @@ class Fleet:
             np.zeros((k, n)), np.zeros((k, k)), np.zeros(n, dtype=np.int64), np.zeros(len(NetSum)),
         )  # fmt: skip
         self.states = tuple(w.state for w in worlds)
-        self.net_at = network_at_of(lead)
+        self.net_at = network_at(lead.energy_on, lead.wind_on)
         self.dt_us, self.dt_s = lead.dt_us, lead.dt_s
 
     def draw_block(self, k0: int, periods: int):
@@ -261,13 +261,6 @@ class Fleet:
     def block_end(self) -> int:
         lead, *_ = self.worlds
         return lead.block_end
-
-
-def network_at_of(world) -> int:
-    """Where a world's trace rows hold the network's columns."""
-    from relaysim.layout import network_at
-
-    return network_at(world.energy_on, world.wind_on)
 
 
 class FusedFleet:
@@ -389,7 +382,7 @@ def simulate_fleet(s, *, out_dir, progress, run_id, options):
 
     import simpy
 
-    from relaysim import __version__, identity, registry
+    from relaysim import registry
     from relaysim.engine import processes as P
     from relaysim.engine import run as R
     from relaysim.engine.world import BLOCK_PERIODS
@@ -471,16 +464,7 @@ def simulate_fleet(s, *, out_dir, progress, run_id, options):
         "n_relays": len(worlds),
         "wall_s": wall,
         "us_per_period": wall / max(flown, 1) * 1e6,
-        **hashes,
-        "package_version": __version__,
-        "strategy_target": origin.target,
-        "strategy_distribution": origin.distribution,
-        "strategy_version": origin.version,
-        "n_mission_uavs": len(s.mission_uavs),
-        "mode": mode,
-        "mode_reason": reason,
-        "oracle": R.wants_oracle(lead),
-        "strategy_options": json.dumps(identity.options_identity(options), sort_keys=True),
+        **R.run_facts(s, hashes, origin, mode, reason, R.wants_oracle(lead), options),
     }
     # Each relay's energy and wind figures, as relay_<index>_<figure> (index in relays order).
     for r, w in enumerate(worlds):

@@ -200,18 +200,20 @@ class Frames:
             "x": float(r[RelaySlot.X]),
             "y": float(r[RelaySlot.Y]),
             "heading_deg": math.degrees(math.atan2(r[RelaySlot.HY], r[RelaySlot.HX])),
-            "rates": [_number(v) for v in links[LinkRow.RATE_TRUE]],
-            "psi": _number(means.psi),
-            "flow": _number(means.flow),
-            "fair": _number(means.fair),
-            "altitude_m": _number(veh[OwnField.altitude_m]),
+            "rates": [json_number(v) for v in links[LinkRow.RATE_TRUE]],
+            "psi": json_number(means.psi),
+            "flow": json_number(means.flow),
+            "fair": json_number(means.fair),
+            "altitude_m": json_number(veh[OwnField.altitude_m]),
             "target": self.target_now(),
         }
         if w.energy_on:
-            relay["soc"] = _number(veh[OwnField.soc])
-            relay["solar_w"] = _number(veh[OwnField.solar_w])
+            relay["soc"] = json_number(veh[OwnField.soc])
+            relay["solar_w"] = json_number(veh[OwnField.solar_w])
         if w.wind_on:
-            relay["wind_mps"] = _number(math.hypot(veh[OwnField.wind_east_mps], veh[OwnField.wind_north_mps]))
+            relay["wind_mps"] = json_number(
+                math.hypot(veh[OwnField.wind_east_mps], veh[OwnField.wind_north_mps])
+            )
         pace = None
         if self._last is not None and now > self._last.wall and k > self._last.sim:
             pace = (k - self._last.sim) * self.dt_s / (now - self._last.wall)
@@ -238,7 +240,7 @@ class Frames:
         return [x, y] if math.isfinite(x) and math.isfinite(y) else None
 
 
-def _number(v) -> float | None:
+def json_number(v) -> float | None:
     """A float for JSON: None for nan and infinities."""
     v = float(v)
     return v if math.isfinite(v) else None

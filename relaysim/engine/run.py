@@ -288,17 +288,7 @@ def simulate_with(
         "mean_fair_bps": fair_sum / periods,
         "wall_s": wall,
         "us_per_period": wall / flown * 1e6,
-        **hashes,  # the run's identity (relaysim.identity); join with sweeps/*.parquet on run_id
-        "package_version": __version__,
-        "strategy_target": where.target,
-        "strategy_distribution": where.distribution,
-        "strategy_version": where.version,
-        "n_mission_uavs": len(s.mission_uavs),
-        "mode": mode,
-        "mode_reason": reason,
-        "oracle": oracle,
-        # e.g. the --policy given, with the hash of what it names
-        "strategy_options": json.dumps(identity.options_identity(options), sort_keys=True),
+        **run_facts(s, hashes, where, mode, reason, oracle, options),
         **energy_summary(world),
         **wind_summary(world),
     }
@@ -350,6 +340,31 @@ def run_identity(
         "strategy_options": identity.options_identity(options),
     }
     return hashes, provenance
+
+
+def run_facts(
+    s: Scenario,
+    hashes: dict[str, str],
+    where: registry.StrategyInfo,
+    mode: str,
+    reason: str,
+    oracle: bool,
+    options: dict[str, Any] | None,
+) -> dict[str, Any]:
+    """What a run's summary says of its identity and its making, after its means."""
+    return {
+        **hashes,  # the run's identity (relaysim.identity); join with sweeps/*.parquet on run_id
+        "package_version": __version__,
+        "strategy_target": where.target,
+        "strategy_distribution": where.distribution,
+        "strategy_version": where.version,
+        "n_mission_uavs": len(s.mission_uavs),
+        "mode": mode,
+        "mode_reason": reason,
+        "oracle": oracle,
+        # e.g. the --policy given, with the hash of what it names
+        "strategy_options": json.dumps(identity.options_identity(options), sort_keys=True),
+    }
 
 
 def energy_summary(world: World) -> dict[str, float | bool]:
